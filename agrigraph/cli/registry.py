@@ -1,0 +1,73 @@
+"""Command registry: nested sub-commands (``eval segmentation``) contributed by each package.
+
+A package contributes commands with a module-level ``register(commands)`` function:
+
+    def register(commands: Commands) -> None:
+        commands.add("eval segmentation", run_eval, configure=add_eval_args,
+                     help="evaluate a segmentation model")
+
+``run_eval(args) -> int`` returns the exit code; ``add_eval_args(parser)`` adds arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+class Commands:
+    """Nested argparse sub-commands keyed by their words (``"graph check"``)."""
+
+    def __init__(self, prog: str = "agrigraph", description: str = "") -> None:
+        self.parser = argparse.ArgumentParser(prog=prog, description=description)
+        self._groups: dict[tuple[str, ...], argparse._SubParsersAction] = {
+            (): self.parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+        }
+
+    def _subparsers(self, words: tuple[str, ...]) -> argparse._SubParsersAction:
+        if words not in self._groups:
+            parent = self._subparsers(words[:-1])
+            group_parser = parent.add_parser(words[-1], help=f"{words[-1]} commands")
+            self._groups[words] = group_parser.add_subparsers(
+                dest="_".join(words) + "_command", metavar="COMMAND", required=True)
+        return self._groups[words]
+
+    def add(self, name: str, run: Callable[[argparse.Namespace], int], *,
+            configure: Callable[[argparse.ArgumentParser], None] | None = None, help: str = "") -> None:
+        """Register ``run`` under the space-separated command words ``name``."""
+        words = tuple(name.split())
+        parser = self._subparsers(words[:-1]).add_parser(words[-1], help=help, description=help)
+        if configure is not None:
+            configure(parser)
+        parser.set_defaults(_run=run)
+
+    def run(self, argv: list[str] | None = None) -> int:
+        """Parse ``argv`` and run the chosen command; return its exit code."""
+        args = self.parser.parse_args(argv)
+        return int(args._run(args) or 0)
+
+
+def print_json(obj: Any) -> None:
+    """Print ``obj`` as one JSON line on stdout (the ``--json`` contract: the last line)."""
+    sys.stdout.write(json.dumps(obj, sort_keys=True, default=_json_default) + "\n")
+    sys.stdout.flush()
+
+
+def _json_default(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if hasattr(value, "item"):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serializable")
+
+
+def progress(items: Iterable[T], *, total: int | None = None, desc: str = "") -> Iterator[T]:
+    """Iterate with a progress bar on a TTY (stderr), silently otherwise."""
+    from tqdm import tqdm
+
+    return iter(tqdm(items, total=total, desc=desc, disable=not sys.stderr.isatty(), file=sys.stderr))

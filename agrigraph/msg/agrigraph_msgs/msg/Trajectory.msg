@@ -1,0 +1,3 @@
+# A time-parametrised reference trajectory in header.frame_id.
+std_msgs/Header header
+TrajectoryPoint[] points

@@ -1,0 +1,206 @@
+"""ROS 2 interface types, CDR encoded through the rosbags typestore.
+
+Every message in agrigraph is a rosbags dataclass of a ROS 2 interface type. The
+standard types come from the ROS 2 Jazzy store; the project's own definitions
+(``grid_map_msgs``, ``agrigraph_msgs``) are the ``.msg`` files under
+``agrigraph/msg/<package>/msg/`` and are registered when this module is imported.
+
+    >>> from agrigraph import msgs
+    >>> fix = msgs.new("sensor_msgs/msg/NavSatFix", latitude=50.7, longitude=7.1)
+    >>> data = msgs.serialize(fix)                     # CDR with encapsulation header
+    >>> msgs.deserialize(data, "sensor_msgs/msg/NavSatFix").latitude
+    50.7
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import cache
+from pathlib import Path
+from struct import pack_into
+from typing import Any
+
+import numpy as np
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+MSG_DIR = Path(__file__).parent / "msg"
+CDR_HEADER_LE = b"\x00\x01\x00\x00"
+
+typestore = get_typestore(Stores.ROS2_JAZZY)
+
+_NUMPY_DTYPES = {
+    "bool": np.bool_, "byte": np.uint8, "char": np.uint8, "int8": np.int8, "uint8": np.uint8,
+    "int16": np.int16, "uint16": np.uint16, "int32": np.int32, "uint32": np.uint32,
+    "int64": np.int64, "uint64": np.uint64, "float32": np.float32, "float64": np.float64,
+}
+
+
+class MessageError(ValueError):
+    """A message could not be built, encoded or decoded."""
+
+
+def register_msg_dir(root: Path) -> list[str]:
+    """Register every ``<root>/<pkg>/msg/<Name>.msg`` file in the typestore; return the type names."""
+    types: dict[str, Any] = {}
+    for path in sorted(root.glob("*/msg/*.msg")):
+        name = f"{path.parent.parent.name}/msg/{path.stem}"
+        types.update(get_types_from_msg(path.read_text(), name))
+    typestore.register(types)
+    _cached_defaults.cache_clear()
+    return sorted(types)
+
+
+CUSTOM_TYPES: list[str] = []
+
+
+def known(typename: str) -> bool:
+    """True when ``typename`` (``pkg/msg/Name``) is in the typestore."""
+    return typename in typestore.types
+
+
+def get(typename: str) -> type:
+    """The dataclass of ``typename``; raises MessageError naming the type when unknown."""
+    try:
+        return typestore.types[typename]
+    except KeyError:
+        raise MessageError(f"unknown message type {typename!r} (expected 'pkg/msg/Name')") from None
+
+
+def typename_of(message: object) -> str:
+    """The ROS 2 type name of a message instance."""
+    name = getattr(type(message), "__msgtype__", None)
+    if name is None:
+        raise MessageError(f"{type(message).__name__} is not a ROS 2 message dataclass")
+    return name
+
+
+def _default_for(field_type: tuple) -> Any:
+    kind, detail = field_type
+    kind = int(kind)
+    if kind == 1:  # BASE
+        base = detail[0]
+        return "" if base in ("string", "wstring") else (False if base == "bool" else 0)
+    if kind == 2:  # NAME
+        return new(detail)
+    if kind == 3:  # ARRAY (fixed length)
+        inner, length = detail
+        if int(inner[0]) == 1 and inner[1][0] in _NUMPY_DTYPES:
+            return np.zeros(length, dtype=_NUMPY_DTYPES[inner[1][0]])
+        return [_default_for(inner) for _ in range(length)]
+    if kind == 4:  # SEQUENCE
+        inner = detail[0]
+        if int(inner[0]) == 1 and inner[1][0] in _NUMPY_DTYPES:
+            return np.zeros(0, dtype=_NUMPY_DTYPES[inner[1][0]])
+        return []
+    raise MessageError(f"unsupported field kind {field_type!r}")
+
+
+@cache
+def _cached_defaults(typename: str) -> tuple[tuple[str, tuple], ...]:
+    _, fields = typestore.fielddefs[typename]
+    return tuple((name, ftype) for name, ftype in fields)
+
+
+def new(typename: str, **fields: Any) -> Any:
+    """Build a message of ``typename``; fields not given take ROS 2 defaults (0, "", empty, nested)."""
+    cls = get(typename)
+    spec = _cached_defaults(typename)
+    names = {name for name, _ in spec}
+    unknown = set(fields) - names
+    if unknown:
+        raise MessageError(f"{typename} has no field(s) {sorted(unknown)}; fields are {sorted(names)}")
+    values = {name: fields[name] if name in fields else _default_for(ftype) for name, ftype in spec}
+    return cls(**values)
+
+
+def time(ns: int) -> Any:
+    """``builtin_interfaces/msg/Time`` for integer nanoseconds."""
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return get("builtin_interfaces/msg/Time")(sec=sec, nanosec=nanosec)
+
+
+def stamp_ns(stamp: Any) -> int:
+    """Integer nanoseconds of a ``builtin_interfaces/msg/Time``."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def header(ns: int, frame_id: str = "") -> Any:
+    """``std_msgs/msg/Header`` with a stamp in integer nanoseconds."""
+    return get("std_msgs/msg/Header")(stamp=time(ns), frame_id=frame_id)
+
+
+def serialize(message: object, typename: str | None = None) -> bytes:
+    """CDR (little endian, with encapsulation header) bytes of a message."""
+    name = typename or typename_of(message)
+    try:
+        return bytes(typestore.serialize_cdr(message, name, little_endian=True))
+    except MessageError:
+        raise
+    except Exception as exc:
+        raise MessageError(f"cannot serialize {name}: {exc}") from exc
+
+
+def serialized_size(message: object, typename: str) -> int:
+    """Size in bytes of ``serialize(message)`` without building it."""
+    return 4 + typestore.get_msgdef(typename).getsize_cdr(0, message, typestore)
+
+
+def serialize_into(buffer: memoryview, message: object, typename: str) -> int:
+    """Serialize straight into a writable buffer (e.g. a Zenoh SHM buffer); return bytes written."""
+    msgdef = typestore.get_msgdef(typename)
+    pack_into("BB", buffer, 0, 0, 1)
+    buffer[2:4] = b"\x00\x00"
+    end = msgdef.serialize_cdr_le(buffer[4:], 0, message, typestore)
+    return end + 4
+
+
+def deserialize(data: bytes | memoryview, typename: str) -> Any:
+    """Decode CDR bytes into a message; raises MessageError (never anything else) on bad input."""
+    if len(data) < 4:
+        raise MessageError(f"{typename}: {len(data)} bytes is shorter than the CDR header")
+    view = memoryview(data)
+    if view[0] != 0 or view[1] not in (0, 1):
+        raise MessageError(f"{typename}: bad CDR encapsulation header {bytes(view[:4]).hex()}")
+    try:
+        return typestore.deserialize_cdr(view, typename)
+    except Exception as exc:  # rosbags raises struct/index/value/unicode errors on garbage
+        raise MessageError(f"{typename}: cannot decode {len(data)} bytes: {type(exc).__name__}: {exc}") from exc
+
+
+def msgdef_text(typename: str) -> str:
+    """The ``ros2msg`` schema text rosbag2 stores for ``typename`` (dependencies after ``===`` lines)."""
+    return typestore.generate_msgdef(typename, ros_version=2)[0]
+
+
+def type_hash(typename: str) -> str:
+    """The ROS 2 ``RIHS01_...`` type hash."""
+    return typestore.hash_rihs01(typename)
+
+
+def dds_name(typename: str) -> str:
+    """``pkg/msg/Name`` -> ``pkg::msg::dds_::Name_`` (the name rmw_zenoh puts in key expressions)."""
+    pkg, kind, name = typename.split("/")
+    return f"{pkg}::{kind}::dds_::{name}_"
+
+
+def from_dds_name(dds: str) -> str:
+    """``pkg::msg::dds_::Name_`` -> ``pkg/msg/Name``."""
+    parts = dds.split("::")
+    if len(parts) != 4 or parts[2] != "dds_" or not parts[3].endswith("_"):
+        raise MessageError(f"not a DDS type name: {dds!r}")
+    return f"{parts[0]}/{parts[1]}/{parts[3][:-1]}"
+
+
+def to_dict(message: object) -> Any:
+    """Plain Python (dicts, lists, numbers) view of a message, for echo and JSON."""
+    if dataclasses.is_dataclass(message):
+        return {f.name: to_dict(getattr(message, f.name)) for f in dataclasses.fields(message)
+                if f.name != "__msgtype__"}
+    if isinstance(message, np.ndarray):
+        return message.tolist()
+    if isinstance(message, list | tuple):
+        return [to_dict(v) for v in message]
+    return message
+
+
+CUSTOM_TYPES.extend(register_msg_dir(MSG_DIR))
