@@ -13,6 +13,8 @@ _PERIOD = 256  # lattice period of one octave [cells]
 _GRADIENTS = np.array(
     [[np.cos(a), np.sin(a)] for a in np.arange(8) * (np.pi / 4.0) + np.pi / 8.0], dtype=np.float64
 )
+_GX = np.ascontiguousarray(_GRADIENTS[:, 0])
+_GY = np.ascontiguousarray(_GRADIENTS[:, 1])
 
 
 def _permutation(seed: int, octave: int) -> np.ndarray:
@@ -40,14 +42,17 @@ def gradient_noise(x: np.ndarray, y: np.ndarray, perm: np.ndarray) -> np.ndarray
     xi1 = (xi + 1) & (_PERIOD - 1)
     yi1 = (yi + 1) & (_PERIOD - 1)
 
-    def corner(ix: np.ndarray, iy: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
-        g = _GRADIENTS[perm[perm[ix] + iy] & 7]
-        return g[..., 0] * dx + g[..., 1] * dy
+    px0 = perm[xi]
+    px1 = perm[xi1]
 
-    n00 = corner(xi, yi, fx, fy)
-    n10 = corner(xi1, yi, fx - 1.0, fy)
-    n01 = corner(xi, yi1, fx, fy - 1.0)
-    n11 = corner(xi1, yi1, fx - 1.0, fy - 1.0)
+    def corner(px: np.ndarray, iy: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+        h = perm[px + iy] & 7
+        return _GX[h] * dx + _GY[h] * dy
+
+    n00 = corner(px0, yi, fx, fy)
+    n10 = corner(px1, yi, fx - 1.0, fy)
+    n01 = corner(px0, yi1, fx, fy - 1.0)
+    n11 = corner(px1, yi1, fx - 1.0, fy - 1.0)
     u = _fade(fx)
     v = _fade(fy)
     nx0 = n00 + u * (n10 - n00)
