@@ -50,6 +50,31 @@ def register_msg_dir(root: Path) -> list[str]:
     return sorted(types)
 
 
+def register_definition(typename: str, text: str) -> None:
+    """Register a type from a rosbag2 ``ros2msg`` schema (dependencies after ``MSG: pkg/Name`` lines)."""
+    types: dict[str, Any] = {}
+    name, body = typename, []
+    for line in text.splitlines() + ["=" * 8]:
+        if line.startswith("====="):
+            if name is not None and not known(_full_name(name)):
+                types.update(get_types_from_msg("\n".join(body), _full_name(name)))
+            name, body = None, []
+        elif name is None and line.startswith("MSG: "):
+            name = line[5:].strip()
+        else:
+            body.append(line)
+    try:
+        typestore.register(types)
+    except Exception as exc:
+        raise MessageError(f"cannot register {typename} from its schema: {exc}") from exc
+    _cached_defaults.cache_clear()
+
+
+def _full_name(name: str) -> str:
+    parts = name.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else name
+
+
 CUSTOM_TYPES: list[str] = []
 
 
