@@ -73,7 +73,7 @@ def test_weeds_density_species_and_clustering() -> None:
 def test_growth_in_range_and_centred() -> None:
     p = Field(FieldConfig(seed=7, growth=0.7)).plant_arrays_in(0, 60, 0, 30)
     crops = p.select(p.is_crop)
-    assert 0.05 <= crops.growth.min() and crops.growth.max() <= 1.0
+    assert crops.growth.min() >= 0.05 and crops.growth.max() <= 1.0
     assert np.mean(crops.growth) == pytest.approx(0.7, abs=0.01)
 
 
