@@ -1,0 +1,148 @@
+"""One builder per cue of the multi-cue pose graph (thesis 3.2.2), all gtsam built-in factors.
+
+Poses are ``gtsam.Pose3`` of ``base_link`` in ``map``; the tangent order is gtsam's
+(rx, ry, rz, tx, ty, tz) in the body frame. The two altitude cues (DEM, MRF) are scalar
+functions of the world z; they are linearized at the current estimate into a
+``JacobianFactor`` held by a ``LinearContainerFactor`` (C++ evaluation, refreshed by
+:func:`relinearize` between batch passes) instead of a Python ``CustomFactor``.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+FREE_ROT_RAD = 0.5   # sigma of a rotation component a cue does not observe
+FREE_POS_M = 5.0     # sigma of a translation component a cue does not observe
+
+
+def _diagonal(sigmas: np.ndarray) -> gtsam.noiseModel.Base:
+    return gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float))
+
+
+def robust(model: gtsam.noiseModel.Base, kernel: str, k: float) -> gtsam.noiseModel.Base:
+    """Wrap ``model`` in a Huber or Cauchy M-estimator (``kernel`` 'none' keeps it Gaussian)."""
+    if kernel == "none":
+        return model
+    estimators = {"huber": gtsam.noiseModel.mEstimator.Huber, "cauchy": gtsam.noiseModel.mEstimator.Cauchy}
+    if kernel not in estimators:
+        raise ValueError(f"robust kernel must be one of {sorted(estimators)} or 'none', got {kernel!r}")
+    return gtsam.noiseModel.Robust.Create(estimators[kernel].Create(k), model)
+
+
+def wheel_odom_factor(ki: int, kj: int, dx: float, dy: float, dyaw: float, distance_m: float,
+                      sigma_xy_m: float, sigma_yaw_rad: float) -> gtsam.BetweenFactorPose3:
+    """Planar wheel odometry (x, y, yaw in the frame of node i); information scaled by 1/distance.
+
+    Distance-scaled information (thesis 3.2.2 dynamic weights): sigma = sigma_per_sqrt_m * sqrt(d).
+    Roll, pitch and z are left free (the wheels do not observe them).
+    """
+    s = np.sqrt(max(distance_m, 0.05))
+    measured = gtsam.Pose3(gtsam.Rot3.Yaw(dyaw), np.array([dx, dy, 0.0]))
+    sigmas = [FREE_ROT_RAD, FREE_ROT_RAD, sigma_yaw_rad * s, sigma_xy_m * s, sigma_xy_m * s, FREE_POS_M]
+    return gtsam.BetweenFactorPose3(ki, kj, measured, _diagonal(sigmas))
+
+
+def visual_odom_factor(ki: int, kj: int, delta: gtsam.Pose3, distance_m: float, sigma_rot_rad: float,
+                       sigma_xy_m: float, sigma_z_m: float) -> gtsam.BetweenFactorPose3:
+    """6-DoF visual odometry between nodes i and j, information scaled by 1/distance like the wheels."""
+    s = np.sqrt(max(distance_m, 0.05))
+    sigmas = [sigma_rot_rad * s] * 3 + [sigma_xy_m * s, sigma_xy_m * s, sigma_z_m * s]
+    return gtsam.BetweenFactorPose3(ki, kj, delta, _diagonal(sigmas))
+
+
+def vo_failed(vo_delta: gtsam.Pose3, wo_dx: float, wo_dy: float, wo_dyaw: float, max_dist_m: float,
+              max_yaw_rad: float) -> bool:
+    """VO failure detection (thesis 3.2.2): the VO step disagrees with the wheel-odometry step."""
+    t = vo_delta.translation()
+    dist_err = float(np.hypot(t[0] - wo_dx, t[1] - wo_dy))
+    yaw_err = abs(float(np.arctan2(np.sin(vo_delta.rotation().yaw() - wo_dyaw),
+                                   np.cos(vo_delta.rotation().yaw() - wo_dyaw))))
+    return dist_err > max_dist_m or yaw_err > max_yaw_rad
+
+
+def ackermann_delta(distance_m: float, dyaw: float) -> gtsam.Pose3:
+    """Relative pose of an Ackermann vehicle along an arc of length d turning by dyaw (eq. 3.6).
+
+    The motion lies in the robot's own x-y plane (tangent to the terrain), which extends the
+    planar model to non-planar motion (eq. 3.7): tz = 0 and no roll/pitch change in the body frame.
+    """
+    if abs(dyaw) < 1e-6:
+        t = np.array([distance_m, 0.0, 0.0])
+    else:
+        rho = distance_m / dyaw
+        t = np.array([rho * np.sin(dyaw), rho * (1.0 - np.cos(dyaw)), 0.0])
+    return gtsam.Pose3(gtsam.Rot3.Yaw(dyaw), t)
+
+
+def ackermann_factor(ki: int, kj: int, distance_m: float, dyaw: float, sigma_lateral_m: float,
+                     sigma_z_m: float, sigma_tilt_rad: float) -> gtsam.BetweenFactorPose3:
+    """Ackermann motion model factor (eq. 3.6-3.7): no side slip, no motion off the local ground plane.
+
+    Constrains lateral and vertical body-frame motion and the roll/pitch change; the travelled
+    distance and yaw change stay with the odometry cues (free here).
+    """
+    sigmas = [sigma_tilt_rad, sigma_tilt_rad, FREE_ROT_RAD, FREE_POS_M, sigma_lateral_m, sigma_z_m]
+    return gtsam.BetweenFactorPose3(ki, kj, ackermann_delta(distance_m, dyaw), _diagonal(sigmas))
+
+
+def gps_factor(k: int, position: np.ndarray, covariance: np.ndarray, lever_arm: np.ndarray,
+               kernel: str, kernel_k: float) -> gtsam.GPSFactorArm:
+    """GPS antenna position with its covariance, lever arm from the extrinsics, robust kernel."""
+    model = robust(gtsam.noiseModel.Gaussian.Covariance(np.asarray(covariance, dtype=float)), kernel, kernel_k)
+    return gtsam.GPSFactorArm(k, np.asarray(position, dtype=float), np.asarray(lever_arm, dtype=float), model)
+
+
+def attitude_factor(k: int, gravity_up_body: np.ndarray, sigma_rad: float) -> gtsam.AttitudeFactorPose3:
+    """IMU roll and pitch only: the measured 'up' direction in the body frame must map to map +z."""
+    up = np.asarray(gravity_up_body, dtype=float)
+    return gtsam.AttitudeFactorPose3(k, gtsam.Unit3(np.array([0.0, 0.0, 1.0])),
+                                     gtsam.noiseModel.Isotropic.Sigma(2, sigma_rad), gtsam.Unit3(up))
+
+
+def _z_row(pose: gtsam.Pose3) -> np.ndarray:
+    """d(world z)/d(tangent) of a Pose3 (translation moves along R * dt)."""
+    return np.concatenate([np.zeros(3), pose.rotation().matrix()[2]])
+
+
+def _linear(keys_and_poses: list[tuple[int, gtsam.Pose3]], rows: list[np.ndarray], residual: float,
+            sigma: float) -> gtsam.LinearContainerFactor:
+    values = gtsam.Values()
+    for key, pose in keys_and_poses:
+        values.insert(key, pose)
+    model = gtsam.noiseModel.Isotropic.Sigma(1, sigma)
+    b = np.array([-residual])
+    if len(rows) == 1:
+        jf = gtsam.JacobianFactor(keys_and_poses[0][0], rows[0].reshape(1, 6), b, model)
+    else:
+        jf = gtsam.JacobianFactor(keys_and_poses[0][0], rows[0].reshape(1, 6),
+                                  keys_and_poses[1][0], rows[1].reshape(1, 6), b, model)
+    return gtsam.LinearContainerFactor(jf, values)
+
+
+def dem_prior(k: int, pose: gtsam.Pose3, height: float, grad_x: float, grad_y: float, sigma_m: float,
+              base_height_m: float = 0.0) -> gtsam.LinearContainerFactor:
+    """DEM altitude prior r = z - (h(x, y) + base_height), linearized at ``pose`` (bilinear h, 3.2.2)."""
+    r = pose.rotation().matrix()
+    row = np.concatenate([np.zeros(3), r[2] - grad_x * r[0] - grad_y * r[1]])
+    residual = float(pose.translation()[2] - height - base_height_m)
+    return _linear([(k, pose)], [row], residual, sigma_m)
+
+
+def mrf_factor(ki: int, kj: int, pose_i: gtsam.Pose3, pose_j: gtsam.Pose3, sigma_m: float,
+               distance_m: float) -> gtsam.LinearContainerFactor:
+    """MRF altitude smoothness r = z_j - z_i with weight 1/distance (sigma * sqrt(d)), linearized."""
+    residual = float(pose_j.translation()[2] - pose_i.translation()[2])
+    sigma = sigma_m * np.sqrt(max(distance_m, 0.05))
+    return _linear([(ki, pose_i), (kj, pose_j)], [-_z_row(pose_i), _z_row(pose_j)], residual, sigma)
+
+
+def lidar_factor(ki: int, kj: int, delta: gtsam.Pose3, information: np.ndarray) -> gtsam.BetweenFactorPose3:
+    """LiDAR registration between nodes i and j with the ICP information matrix (rot, trans order)."""
+    info = 0.5 * (np.asarray(information, dtype=float) + np.asarray(information, dtype=float).T)
+    return gtsam.BetweenFactorPose3(ki, kj, delta, gtsam.noiseModel.Gaussian.Information(info))
+
+
+def prior_factor(k: int, pose: gtsam.Pose3, sigma_rot_rad: float, sigma_pos_m: float) -> gtsam.PriorFactorPose3:
+    """Gauge prior on the first node."""
+    return gtsam.PriorFactorPose3(k, pose, _diagonal([sigma_rot_rad] * 3 + [sigma_pos_m] * 3))

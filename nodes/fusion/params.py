@@ -1,0 +1,74 @@
+"""Parameters of the multi-cue estimator (also the node's graph parameters)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+ALL_CUES = ("gps", "wo", "vo", "imu", "amm", "dem", "mrf", "lidar")
+
+
+def parse_cues(text: str) -> frozenset[str]:
+    """The cue set of a comma-separated list; ValueError naming an unknown cue."""
+    cues = frozenset(c.strip() for c in text.split(",") if c.strip())
+    unknown = cues - set(ALL_CUES)
+    if unknown:
+        raise ValueError(f"unknown cue(s) {sorted(unknown)}; cues are {list(ALL_CUES)}")
+    if "wo" not in cues:
+        raise ValueError("the wheel-odometry cue 'wo' is required: it triggers the graph nodes")
+    return cues
+
+
+@dataclass
+class FusionParams:
+    """Cues, noise levels and window of the pose graph. Sigmas of odometry are per sqrt(metre)."""
+
+    cues: str = ",".join(ALL_CUES)
+    node_spacing_m: float = 0.3          # thesis 3.2.1: one node every 0.3 m of wheel odometry
+    window_s: float = 400.0              # fixed lag: keeps the previous row's MRF neighbours inside
+    latency_s: float = 0.5               # wait this long (wheel-odometry time) for the other sensors
+    max_gap_s: float = 1.0               # longest gap between two samples that are interpolated
+    wo_sigma_xy: float = 0.02
+    wo_sigma_yaw: float = 0.01
+    vo_sigma_rot: float = 0.01
+    vo_sigma_xy: float = 0.02
+    vo_sigma_z: float = 0.05
+    vo_fail_dist_m: float = 0.1          # VO step farther than this from the wheel step: VO failed
+    vo_fail_yaw_rad: float = 0.1
+    amm_sigma_lateral_m: float = 0.01
+    amm_sigma_z_m: float = 0.01
+    amm_sigma_tilt_rad: float = 0.02
+    gps_kernel: str = "cauchy"
+    gps_kernel_k: float = 2.0
+    imu_sigma_rad: float = 0.01
+    dem_sigma_m: float = 1.0
+    base_height_m: float = 0.0           # height of base_link above the terrain
+    mrf_sigma_m: float = 0.05
+    mrf_radius_m: float = 1.5            # neighbours of other rows searched within this distance
+    mrf_min_gap_nodes: int = 10          # nodes closer in sequence are not 'another row'
+    mrf_rows: int = 2                    # nearest node of at most this many other passes
+    lidar_every: int = 5                 # register a scan every this many nodes
+    lidar_accumulate: int = 5            # scans accumulated (with VO / odometry) into a submap
+    lidar_voxel_m: float = 0.1
+    lidar_max_corr_m: float = 0.3
+    init_distance_m: float = 2.0         # GPS track length used to align odometry to the map
+    batch_passes: int = 2                # LM runs, DEM/MRF relinearized between them
+
+    def __post_init__(self) -> None:
+        parse_cues(self.cues)
+        for name in ("node_spacing_m", "window_s", "latency_s", "max_gap_s", "wo_sigma_xy", "wo_sigma_yaw",
+                     "vo_sigma_rot", "vo_sigma_xy", "vo_sigma_z", "amm_sigma_lateral_m", "amm_sigma_z_m",
+                     "amm_sigma_tilt_rad", "gps_kernel_k", "imu_sigma_rad", "dem_sigma_m", "mrf_sigma_m",
+                     "mrf_radius_m", "lidar_voxel_m", "lidar_max_corr_m", "init_distance_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and value > 0 and value < float("inf")):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        if self.gps_kernel not in ("huber", "cauchy", "none"):
+            raise ValueError(f"gps_kernel must be 'huber', 'cauchy' or 'none', got {self.gps_kernel!r}")
+        for name in ("mrf_min_gap_nodes", "mrf_rows", "lidar_every", "lidar_accumulate", "batch_passes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+
+    @property
+    def cue_set(self) -> frozenset[str]:
+        """The enabled cues."""
+        return parse_cues(self.cues)
