@@ -1,0 +1,60 @@
+"""Coherent point drift, affine variant (Myronenko & Song 2010), vectorized; the refinement of thesis 4.2.3."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from nodes.merging.affine import apply, fit_affine
+
+
+@dataclass
+class CpdResult:
+    matrix: np.ndarray  # 4x4, moving -> fixed
+    sigma2: float
+    iterations: int
+
+
+def cpd_affine(fixed: np.ndarray, moving: np.ndarray, init: np.ndarray | None = None, w: float = 0.2,
+               max_iter: int = 40, tol: float = 1e-4, sigma2: float | None = None,
+               fit: Callable[..., np.ndarray] = fit_affine) -> CpdResult:
+    """Register ``moving`` (M, 3) onto ``fixed`` (N, 3) by EM on a Gaussian mixture.
+
+    E-step: posteriors P[m, n] of moving point m explaining fixed point n, with a uniform outlier
+    component of weight ``w``. M-step: the transform minimizing sum P[m, n] |x_n - T(y_m)|^2, which is
+    the weighted affine fit of y_m to the virtual targets sum_n P[m, n] x_n / P1[m] with weights P1[m];
+    ``fit`` gives the transform family (the 2.5D affine of eq. 4.4 by default).
+    """
+    fixed = np.asarray(fixed, dtype=np.float64)
+    moving = np.asarray(moving, dtype=np.float64)
+    if len(fixed) < 3 or len(moving) < 3:
+        raise ValueError(f"CPD needs at least 3 points per cloud, got {len(fixed)} fixed, {len(moving)} moving")
+    matrix = np.eye(4) if init is None else np.asarray(init, dtype=np.float64).copy()
+    x = torch.from_numpy(fixed).float()
+    n, m, d = len(fixed), len(moving), 3
+    ty = torch.from_numpy(apply(matrix, moving)).float()
+    if sigma2 is None:
+        sigma2 = float(torch.cdist(x, ty).pow(2).mean()) / d
+    iterations = 0
+    while iterations < max_iter:
+        iterations += 1
+        d2 = torch.cdist(ty, x).pow_(2)  # (M, N)
+        const = (2 * np.pi * sigma2) ** (d / 2) * w / (1 - w) * m / n
+        p = torch.exp(-d2 / (2 * sigma2))
+        p /= p.sum(dim=0, keepdim=True) + const
+        p1 = p.sum(dim=1)
+        np_ = float(p1.sum())
+        keep = p1 > 1e-9
+        virtual = (p @ x)[keep] / p1[keep, None]
+        matrix = fit(moving[keep.numpy()], virtual.double().numpy(), p1[keep].double().numpy())
+        ty = torch.from_numpy(apply(matrix, moving)).float()
+        new_sigma2 = float((p * torch.cdist(ty, x).pow_(2)).sum()) / (np_ * d)
+        new_sigma2 = max(new_sigma2, 1e-8)
+        if abs(sigma2 - new_sigma2) < tol * sigma2:
+            sigma2 = new_sigma2
+            break
+        sigma2 = new_sigma2
+    return CpdResult(matrix, sigma2, iterations)

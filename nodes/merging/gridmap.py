@@ -1,0 +1,148 @@
+"""Multimodal grid map (thesis 4.2.2): per-cell Gaussian-weighted height and ExG, nearest 3D point."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+
+def exg(rgb: np.ndarray) -> np.ndarray:
+    """Excess Green 2g - r - b on chromatic coordinates (thesis eq. 4.1); rgb (N,3) in any positive scale."""
+    rgb = np.asarray(rgb, dtype=np.float64)
+    if rgb.ndim != 2 or rgb.shape[1] != 3:
+        raise ValueError(f"rgb must have shape (N, 3), got {rgb.shape}")
+    total = rgb.sum(axis=1)
+    chroma = np.divide(rgb, total[:, None], out=np.zeros_like(rgb), where=total[:, None] > 0)
+    return 2.0 * chroma[:, 1] - chroma[:, 0] - chroma[:, 2]
+
+
+@dataclass
+class GridMap:
+    """Cells of side ``cell`` m; cell (i, j) has its centre at (x0 + j*cell, y0 + i*cell).
+
+    ``channels`` holds the weighted sums (name -> (H, W)); ``weight`` the Gaussian weight sum.
+    """
+
+    x0: float
+    y0: float
+    cell: float
+    weight: np.ndarray
+    sums: dict[str, np.ndarray]
+    nearest: np.ndarray  # (H, W) index of the nearest 3D point, -1 where the cell is empty
+    min_weight: float
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.weight.shape
+
+    @property
+    def valid(self) -> np.ndarray:
+        """Cells with enough Gaussian support to hold a value."""
+        return self.weight >= self.min_weight
+
+    def channel(self, name: str, fill: float = 0.0) -> np.ndarray:
+        """Weighted average of ``name`` per cell, ``fill`` where the cell is not valid."""
+        out = np.full(self.shape, fill, dtype=np.float64)
+        ok = self.valid
+        out[ok] = self.sums[name][ok] / self.weight[ok]
+        return out
+
+    def centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Cell centre coordinates (X, Y), each (H, W)."""
+        h, w = self.shape
+        return np.meshgrid(self.x0 + self.cell * np.arange(w), self.y0 + self.cell * np.arange(h))
+
+    def pooled(self) -> GridMap:
+        """The next pyramid level: 2x2 cells summed (weights and weighted sums), cell doubled."""
+        h, w = self.shape
+        hh, ww = (h + 1) // 2, (w + 1) // 2
+
+        def pool(a: np.ndarray) -> np.ndarray:
+            padded = np.zeros((2 * hh, 2 * ww), dtype=a.dtype)
+            padded[:h, :w] = a
+            return padded.reshape(hh, 2, ww, 2).sum(axis=(1, 3))
+
+        nearest = self.nearest[::2, ::2]
+        return GridMap(self.x0 + 0.5 * self.cell, self.y0 + 0.5 * self.cell, 2 * self.cell,
+                       pool(self.weight), {k: pool(v) for k, v in self.sums.items()},
+                       nearest, 4 * self.min_weight)
+
+
+def build_grid(points: np.ndarray, values: dict[str, np.ndarray], cell: float = 0.02, sigma: float = 0.04,
+               rect: tuple[float, float, float, float] | None = None) -> GridMap:
+    """Grid map over ``rect`` = (xmin, ymin, xmax, ymax) (default: the points' bounding rectangle).
+
+    Each cell holds sum_p G(c - p) v_p and sum_p G(c - p) with G a Gaussian of std ``sigma``; the
+    Gaussian is applied as a bilinear splat followed by a separable Gaussian filter, exact for
+    points on cell centres. ``nearest`` is the point closest to the cell centre (via the nearest
+    occupied cell), -1 farther than 3 sigma.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] < 2 or len(points) == 0:
+        raise ValueError(f"points must be a non-empty (N, >=2) array, got {points.shape}")
+    if not np.isfinite(points[:, :2]).all():
+        raise ValueError("points contain NaN or infinite coordinates")
+    if rect is None:
+        rect = (points[:, 0].min(), points[:, 1].min(), points[:, 0].max(), points[:, 1].max())
+    xmin, ymin, xmax, ymax = rect
+    w = int(np.floor((xmax - xmin) / cell)) + 1
+    h = int(np.floor((ymax - ymin) / cell)) + 1
+    u = (points[:, 0] - xmin) / cell
+    v = (points[:, 1] - ymin) / cell
+    inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
+    u, v, idx = u[inside], v[inside], np.flatnonzero(inside)
+    j0 = np.minimum(np.floor(u).astype(np.int64), max(w - 2, 0))
+    i0 = np.minimum(np.floor(v).astype(np.int64), max(h - 2, 0))
+    fu, fv = u - j0, v - i0
+    corners = [(0, 0, (1 - fu) * (1 - fv)), (0, 1, fu * (1 - fv)), (1, 0, (1 - fu) * fv), (1, 1, fu * fv)]
+    sig = sigma / cell
+
+    def splat(val: np.ndarray | None) -> np.ndarray:
+        acc = np.zeros(h * w)
+        for di, dj, wt in corners:
+            ii, jj = np.minimum(i0 + di, h - 1), np.minimum(j0 + dj, w - 1)
+            acc += np.bincount(ii * w + jj, weights=wt if val is None else wt * val, minlength=h * w)
+        return ndimage.gaussian_filter(acc.reshape(h, w), sig, mode="constant")
+
+    weight = splat(None)
+    sums = {}
+    for name, val in values.items():
+        val = np.asarray(val, dtype=np.float64)
+        if val.shape != (len(points),):
+            raise ValueError(f"channel {name!r} has shape {val.shape}, expected ({len(points)},)")
+        if not np.isfinite(val).all():
+            raise ValueError(f"channel {name!r} contains NaN or infinite values")
+        sums[name] = splat(val[idx])
+    peak = ndimage.gaussian_filter(_delta(sig), sig, mode="constant").max()
+    nearest = _nearest_point(u, v, idx, h, w, max_cells=3 * sig)
+    return GridMap(xmin, ymin, cell, weight, sums, nearest, peak * np.exp(-2.0))
+
+
+def _delta(sig: float) -> np.ndarray:
+    n = int(8 * sig) + 3
+    d = np.zeros((n, n))
+    d[n // 2, n // 2] = 1.0
+    return d
+
+
+def _nearest_point(u: np.ndarray, v: np.ndarray, idx: np.ndarray, h: int, w: int, max_cells: float) -> np.ndarray:
+    """Per cell the index of the point nearest its centre (searched via the nearest occupied cell)."""
+    ci = np.clip(np.rint(v).astype(np.int64), 0, h - 1)
+    cj = np.clip(np.rint(u).astype(np.int64), 0, w - 1)
+    flat = ci * w + cj
+    dist = (v - ci) ** 2 + (u - cj) ** 2
+    order = np.lexsort((dist, flat))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = flat[order][1:] != flat[order][:-1]
+    own = np.full(h * w, -1, dtype=np.int64)
+    own[flat[order][first]] = idx[order][first]
+    own = own.reshape(h, w)
+    empty = own < 0
+    if not empty.any():
+        return own
+    dist_cells, (ni, nj) = ndimage.distance_transform_edt(empty, return_indices=True)
+    out = own[ni, nj]
+    out[dist_cells > max_cells] = -1
+    return out

@@ -1,0 +1,240 @@
+"""AgriColMap registration of a UGV map cloud into a UAV map cloud (thesis chapter 4).
+
+grid maps -> descriptor pyramids -> coarse-to-fine flow -> flow voting -> affine fit (eq. 4.4)
+-> affine CPD on vegetation points.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from nodes.merging.affine import apply, fit_affine, polar_2d
+from nodes.merging.cpd import cpd_affine
+from nodes.merging.descriptors import daisy, fpfh_height
+from nodes.merging.flow import BAD_COST, DescriptorLevel, cpm_flow
+from nodes.merging.gridmap import GridMap, build_grid, exg
+from nodes.merging.voting import vote_flow
+
+
+class RegistrationError(ValueError):
+    """The clouds cannot be registered (too few points, no colour, no overlap, no consensus)."""
+
+
+@dataclass
+class MergeParams:
+    """Parameters of the pipeline (defaults: thesis values where the thesis gives them)."""
+
+    cell_m: float = 0.02  # grid cell s
+    sigma_m: float = 0.04  # Gaussian weighting of the grid map
+    finest_level: int = 2  # matching starts at cell_m * 2**finest_level
+    levels: int = 3  # pyramid levels used by the flow
+    max_offset_m: float = 5.5  # largest initial translation error searched
+    alpha: float = 1.0  # weight of the visual cost
+    beta: float = 0.5  # weight of the geometric cost
+    vote_step_m: float = 0.25  # t_f
+    inlier_m: float = 0.15  # a match agrees with the affine fit within this distance
+    exg_vegetation: float = 0.1  # ExG above this is vegetation (CPD input)
+    cpd_points: int = 1500
+    min_points: int = 500
+    min_inliers: int = 40
+    max_residual_m: float = 0.08
+    modality: str = "exg_height"  # or "rgb": DAISY on the RGB grid, no geometric term
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.modality not in ("exg_height", "rgb"):
+            raise ValueError(f"modality must be 'exg_height' or 'rgb', got {self.modality!r}")
+        for name in ("cell_m", "sigma_m", "max_offset_m", "vote_step_m", "inlier_m", "max_residual_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+
+
+@dataclass
+class Registration:
+    """Result: ``matrix`` maps UGV points into the UAV frame (4x4 row-major affine)."""
+
+    matrix: np.ndarray
+    success: bool
+    status: str
+    inliers: int
+    residual_m: float
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+def check_cloud(name: str, xyz: np.ndarray, rgb: np.ndarray | None, min_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Validated float arrays (finite points, colour per point) or RegistrationError saying why not."""
+    if rgb is None:
+        raise RegistrationError(f"{name} cloud has no colour: registration needs rgb per point")
+    xyz, rgb = np.asarray(xyz, dtype=np.float64), np.asarray(rgb, dtype=np.float64)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise RegistrationError(f"{name} points must be (N, 3), got {xyz.shape}")
+    if rgb.shape != xyz.shape:
+        raise RegistrationError(f"{name} colours must be (N, 3) like the points, got {rgb.shape}")
+    keep = np.isfinite(xyz).all(axis=1) & np.isfinite(rgb).all(axis=1)
+    if keep.sum() < min_points:
+        raise RegistrationError(f"{name} cloud has {int(keep.sum())} finite points, need at least {min_points}")
+    if np.ptp(rgb[keep], axis=0).max() <= 0:
+        raise RegistrationError(f"{name} cloud colours are constant: no colour information")
+    return xyz[keep], rgb[keep]
+
+
+def _levels(grid: GridMap, params: MergeParams) -> list[DescriptorLevel]:
+    out = []
+    for level in range(params.finest_level + params.levels):
+        if level >= params.finest_level:
+            valid = grid.valid
+            if params.modality == "rgb":
+                visual = np.concatenate([daisy(grid.channel(c)) for c in ("r", "g", "b")], axis=-1)
+                visual /= np.sqrt(3.0)
+                geometric = np.zeros((*valid.shape, 1), dtype=np.float32)
+            else:
+                visual = daisy(grid.channel("exg"))
+                geometric = fpfh_height(grid.channel("z"), valid, grid.cell)
+            out.append(DescriptorLevel(grid.x0, grid.y0, grid.cell, visual, geometric, valid, grid.channel("z")))
+        grid = grid.pooled()
+    return out
+
+
+def _grid(xyz: np.ndarray, rgb: np.ndarray, params: MergeParams, rect=None) -> GridMap:
+    if params.modality == "rgb":
+        scaled = rgb / max(rgb.max(), 1e-9)
+        values = {"z": xyz[:, 2], "r": scaled[:, 0], "g": scaled[:, 1], "b": scaled[:, 2]}
+    else:
+        values = {"z": xyz[:, 2], "exg": exg(rgb)}
+    return build_grid(xyz, values, params.cell_m, params.sigma_m, rect)
+
+
+def _subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    return points if len(points) <= n else points[rng.choice(len(points), n, replace=False)]
+
+
+def register_clouds(uav_xyz: np.ndarray, uav_rgb: np.ndarray | None, ugv_xyz: np.ndarray,
+                    ugv_rgb: np.ndarray | None, init: np.ndarray | None = None,
+                    params: MergeParams | None = None) -> Registration:
+    """Register the UGV cloud into the UAV cloud; ``init`` is the initial guess (UGV -> UAV, 4x4).
+
+    Raises RegistrationError for clouds that cannot be registered; a result with ``success`` False
+    when the pipeline ran but failed its confidence checks.
+    """
+    params = params or MergeParams()
+    rng = np.random.default_rng(params.seed)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    uav_xyz, uav_rgb = check_cloud("UAV", uav_xyz, uav_rgb, params.min_points)
+    ugv_xyz, ugv_rgb = check_cloud("UGV", ugv_xyz, ugv_rgb, params.min_points)
+    init = np.eye(4) if init is None else np.asarray(init, dtype=np.float64)
+    ugv0 = apply(init, ugv_xyz)
+    lo, hi = ugv0[:, :2].min(axis=0), ugv0[:, :2].max(axis=0)
+    reach = params.max_offset_m + 0.25 * float(np.max(hi - lo))
+    near = np.all((uav_xyz[:, :2] >= lo - reach) & (uav_xyz[:, :2] <= hi + reach), axis=1)
+    if near.sum() < params.min_points:
+        raise RegistrationError(
+            f"no overlap: {int(near.sum())} UAV points within {reach:.1f} m of the UGV cloud's initial footprint")
+    uav_xyz, uav_rgb = uav_xyz[near], uav_rgb[near]
+    uav_grid, ugv_grid = _grid(uav_xyz, uav_rgb, params), _grid(ugv0, ugv_rgb, params)
+    timings["grid"] = time.perf_counter() - t0
+    src, dst = _levels(ugv_grid, params), _levels(uav_grid, params)
+    timings["descriptors"] = time.perf_counter() - t0 - sum(timings.values())
+    flow, cost = cpm_flow(src, dst, params.max_offset_m, rng, alpha=params.alpha, beta=params.beta)
+    timings["flow"] = time.perf_counter() - t0 - sum(timings.values())
+    matches = _matches(src[0], dst[0], flow, cost)
+    if len(matches[0]) < params.min_inliers:
+        raise RegistrationError(f"no overlap: only {len(matches[0])} cells found a match in the UAV map")
+    fit = _robust_fit(*matches, params)
+    timings["voting_fit"] = time.perf_counter() - t0 - sum(timings.values())
+    refined = _refine(uav_xyz, uav_rgb, ugv0, ugv_rgb, fit, params, rng)
+    timings["cpd"] = time.perf_counter() - t0 - sum(timings.values())
+    src_pts, dst_pts = matches
+    inliers = int((np.linalg.norm(apply(refined, src_pts) - dst_pts, axis=1) < params.inlier_m).sum())
+    residual = _residual(uav_xyz, uav_rgb, ugv0, ugv_rgb, refined, params, rng)
+    timings["total"] = time.perf_counter() - t0
+    matrix = refined @ init
+    status, ok = _verdict(refined, inliers, residual, params)
+    return Registration(matrix, ok, status, inliers, residual, timings)
+
+
+def _matches(src: DescriptorLevel, dst: DescriptorLevel, flow: np.ndarray,
+             cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """3D correspondences (source cell, flowed target cell) with their mean heights."""
+    ok = cost < BAD_COST
+    centres = src.centres()[ok]
+    target = centres + flow[ok]
+    h, w = dst.valid.shape
+    tj = np.clip(np.rint((target[:, 0] - dst.x0) / dst.cell).astype(np.int64), 0, w - 1)
+    ti = np.clip(np.rint((target[:, 1] - dst.y0) / dst.cell).astype(np.int64), 0, h - 1)
+    return (np.column_stack([centres, src.heights[ok]]),
+            np.column_stack([target, dst.heights[ti, tj]]))
+
+
+def _robust_fit(src: np.ndarray, dst: np.ndarray, params: MergeParams) -> np.ndarray:
+    """Flow voting, then the affine fit re-estimated on every match that agrees with it."""
+    inlier = vote_flow(dst[:, :2] - src[:, :2], params.vote_step_m)
+    if inlier.sum() < 3:
+        raise RegistrationError("flow voting found no coherent set of matches")
+    fit = fit_affine(src[inlier], dst[inlier])
+    for _ in range(5):
+        resid = np.linalg.norm(apply(fit, src)[:, :2] - dst[:, :2], axis=1)
+        new = resid < params.inlier_m * 2
+        if new.sum() < 3 or np.array_equal(new, inlier):
+            break
+        inlier = new
+        fit = fit_affine(src[inlier], dst[inlier])
+    return fit
+
+
+def _vegetation(xyz: np.ndarray, rgb: np.ndarray, params: MergeParams) -> np.ndarray:
+    return xyz[exg(rgb) > params.exg_vegetation]
+
+
+def _uav_vegetation_near(uav_xyz, uav_rgb, moved_ugv, radius: float, params: MergeParams) -> np.ndarray:
+    """UAV vegetation points within ``radius`` of a registered UGV point (in the plane)."""
+    veg = _vegetation(uav_xyz, uav_rgb, params)
+    dist, _ = cKDTree(moved_ugv[:, :2]).query(veg[:, :2], distance_upper_bound=radius)
+    return veg[np.isfinite(dist)]
+
+
+def _refine(uav_xyz, uav_rgb, ugv0, ugv_rgb, fit: np.ndarray, params: MergeParams,
+            rng: np.random.Generator) -> np.ndarray:
+    """Affine CPD on the vegetation points both clouds share, initialized by the flow fit.
+
+    Both sets are cut to their mutual overlap (a partner within inlier_m / 3) so that points only
+    one cloud sees do not pull the scale.
+    """
+    radius = params.inlier_m / 3
+    ugv_veg = _vegetation(ugv0, ugv_rgb, params)
+    fixed = _uav_vegetation_near(uav_xyz, uav_rgb, apply(fit, ugv_veg), radius, params)
+    if len(fixed) >= 3:
+        dist, _ = cKDTree(fixed[:, :2]).query(apply(fit, ugv_veg)[:, :2], distance_upper_bound=radius)
+        ugv_veg = ugv_veg[np.isfinite(dist)]
+    moving, fixed = _subsample(ugv_veg, params.cpd_points, rng), _subsample(fixed, params.cpd_points, rng)
+    if len(moving) < 3 or len(fixed) < 3:
+        raise RegistrationError(f"too little vegetation for the refinement: {len(moving)} UGV, {len(fixed)} UAV points")
+    return cpd_affine(fixed, moving, init=fit, sigma2=radius ** 2).matrix
+
+
+def _residual(uav_xyz, uav_rgb, ugv0, ugv_rgb, matrix, params: MergeParams, rng) -> float:
+    """Median distance from registered UGV vegetation points to the nearest UAV vegetation point."""
+    moved = apply(matrix, _subsample(_vegetation(ugv0, ugv_rgb, params), params.cpd_points, rng))
+    fixed = _uav_vegetation_near(uav_xyz, uav_rgb, moved, params.inlier_m, params)
+    if len(fixed) == 0:
+        return float("inf")
+    dist, _ = cKDTree(fixed).query(moved)
+    return float(np.median(dist))
+
+
+def _verdict(matrix: np.ndarray, inliers: int, residual: float, params: MergeParams) -> tuple[str, bool]:
+    try:
+        _, scales = polar_2d(matrix[:2, :2])
+    except ValueError as exc:
+        return str(exc), False
+    if inliers < params.min_inliers:
+        return f"low confidence: {inliers} inlier matches < {params.min_inliers}", False
+    if residual > params.max_residual_m:
+        return f"low confidence: residual {residual:.3f} m > {params.max_residual_m} m", False
+    if scales.min() < 0.5 or scales.max() > 2.0:
+        return f"implausible scale {scales.round(3).tolist()}", False
+    return "ok", True
