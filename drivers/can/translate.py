@@ -76,6 +76,17 @@ class FrameDecoder:
             spec.port: DeadReckoning() for spec in mapping.outputs.values() if spec.dead_reckoning
         }
 
+    def decode_frame(self, frame: can.Message, stamp_ns: int) -> list[tuple[str, Any]]:
+        """Decode a python-can frame; error and remote frames are counted and yield nothing."""
+        self.count("frames_received")
+        if frame.is_error_frame:
+            self.count("error_frames")
+            return []
+        if frame.is_remote_frame:
+            self.count("remote_frames")
+            return []
+        return self.decode(frame.arbitration_id, frame.is_extended_id, frame.data, stamp_ns)
+
     def decode(self, arbitration_id: int, is_extended: bool, data: bytes, stamp_ns: int) -> list[tuple[str, Any]]:
         """Validate and decode one frame; returns ``(port, message)`` pairs, empty when rejected."""
         message = self.index.lookup(arbitration_id, is_extended)
