@@ -1,0 +1,195 @@
+"""Commands: ``train segmentation``, ``eval segmentation``, ``data summarize``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from agrigraph.cli import Commands, print_json, progress
+from nodes.segmentation import MODEL_NAMES
+
+# torch and the data/model modules are imported inside the commands: `agrigraph --help`
+# and every other command stay fast.
+
+SYNTHETIC_ONLY = "pixel-synth"
+
+
+def _add_selection(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--images", nargs="+", help="only these image ids/names")
+    p.add_argument("--folds", type=int, help="k-fold cross-validation over the image ids (with --fold)")
+    p.add_argument("--fold", type=int, help="which fold (0..k-1): train uses the other folds, eval this one")
+    p.add_argument("--fold-seed", type=int, default=0, help="seed of the fold shuffle (default 0)")
+    p.add_argument("--layout", default="rnir", help="channel layout: rnir, rgbnir, rgb (default rnir)")
+
+
+def _ids(root: Path, fmt: str, args: argparse.Namespace, held_out: bool) -> list[str]:
+    """Image ids of one folder after --images and --folds/--fold."""
+    from nodes.segmentation import datasets
+
+    ids = datasets.cwfid_ids(root) if fmt == "cwfid" else datasets.agrigraph_ids(root)
+    if args.images:
+        missing = sorted(set(args.images) - set(ids))
+        if missing and len(missing) == len(args.images):
+            raise SystemExit(f"error: none of --images {args.images} is in {root}")
+        ids = [i for i in ids if i in set(args.images)]
+    if args.folds is not None:
+        if args.fold is None or not 0 <= args.fold < args.folds:
+            raise SystemExit(f"error: --folds {args.folds} needs --fold in 0..{args.folds - 1}")
+        train, test = datasets.folds(ids, args.folds, args.fold_seed)[args.fold]
+        ids = test if held_out else train
+    return ids
+
+
+def add_train_args(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``train segmentation``."""
+    p.add_argument("--data", nargs="+", required=True, type=Path, help="training folders (CWFID or agrigraph)")
+    p.add_argument("--model", default="pixel", choices=MODEL_NAMES, help="what to train (default pixel)")
+    p.add_argument("--out", required=True, type=Path, help="weights file to write (.pt)")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--steps", type=int, default=20, help="optimizer steps per epoch (default 20)")
+    p.add_argument("--batch", type=int, default=8)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--mix", nargs="+", type=float, help="sampling weight of each --data folder (default: equal)")
+    p.add_argument("--limit", nargs="+", type=int,
+                   help="use at most N images of each --data folder (chosen with --seed; 0 = all)")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    _add_selection(p)
+
+
+def run_train(args: argparse.Namespace) -> int:
+    """Train a model and write its weights (+ a ``.ckpt`` checkpoint after every epoch)."""
+    import numpy as np
+    import torch
+
+    from nodes.segmentation import datasets
+    from nodes.segmentation.segmenters import save
+    from nodes.segmentation.train import TrainConfig, train_blob, train_pixel
+
+    torch.set_num_threads(args.threads)
+    formats = [datasets.detect_format(d) for d in args.data]
+    if args.model == SYNTHETIC_ONLY and "cwfid" in formats:
+        raise SystemExit(f"error: {SYNTHETIC_ONLY} trains on synthetic (agrigraph format) data only")
+    limits = args.limit or [0] * len(args.data)
+    mix = args.mix or [1.0] * len(args.data)
+    if len(limits) != len(args.data) or len(mix) != len(args.data):
+        raise SystemExit("error: give one --mix and one --limit value per --data folder")
+    sources, used = [], []
+    rng = np.random.default_rng(args.seed)
+    for root, fmt, limit in zip(args.data, formats, limits, strict=True):
+        ids = _ids(root, fmt, args, held_out=False) if fmt == "cwfid" else _ids(root, fmt, _no_folds(args), False)
+        if limit:
+            ids = sorted(rng.permutation(ids)[:limit].tolist())
+        sources.append(datasets.load(root, fmt, args.layout, ids))
+        used.append({"dir": str(root), "format": fmt, "ids": ids})
+        print(f"{root}: {len(ids)} {fmt} images", file=sys.stderr)
+    kind = "blob" if args.model == "blob" else "pixel"
+    cfg = TrainConfig(kind=kind, layout=args.layout, epochs=args.epochs, steps=args.steps, batch=args.batch,
+                      seed=args.seed, threads=args.threads)
+    checkpoint = args.out.with_suffix(".ckpt")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    bar = progress(range(cfg.epochs), total=cfg.epochs, desc=f"train {args.model}")
+    t0 = time.time()
+
+    def report(epoch: int, loss: float) -> None:
+        next(bar, None)
+        print(f"epoch {epoch}/{cfg.epochs} loss {loss:.4f} ({time.time() - t0:.0f} s)", file=sys.stderr)
+
+    trainer = train_blob if kind == "blob" else train_pixel
+    model = trainer(sources, mix, cfg, checkpoint=checkpoint, report=report)
+    meta = {"model": args.model, "command": "agrigraph " + " ".join(sys.argv[1:]) if sys.argv else "",
+            "data": used, "mix": mix, "config": vars(cfg), "train_seconds": round(time.time() - t0, 1)}
+    save(args.out, model, meta)
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+def _no_folds(args: argparse.Namespace) -> argparse.Namespace:
+    """``args`` without image selection (folds and --images apply to CWFID folders only)."""
+    return argparse.Namespace(**{**vars(args), "folds": None, "fold": None, "images": None})
+
+
+def add_eval_args(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``eval segmentation``."""
+    p.add_argument("--data", required=True, type=Path)
+    p.add_argument("--format", choices=("cwfid", "agrigraph"), help="default: detected from the folder")
+    p.add_argument("--model", default="pixel", help=f"{', '.join(MODEL_NAMES)} or a weights file")
+    p.add_argument("--mode", default="blob", choices=("blob", "grid"),
+                   help="for blob models: blob voting or plain cNet grid labels")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    _add_selection(p)
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    """Evaluate a model on a labelled folder."""
+    import torch
+
+    from nodes.segmentation import datasets
+    from nodes.segmentation.evaluate import evaluate
+    from nodes.segmentation.segmenters import BlobSegmenter, load
+
+    torch.set_num_threads(args.threads)
+    fmt = args.format or datasets.detect_format(args.data)
+    model = load(args.model, mode=args.mode)
+    if model.layout != args.layout and args.layout != "rnir":
+        raise SystemExit(f"error: model {args.model} reads layout {model.layout!r}, not {args.layout!r}")
+    ids = _ids(args.data, fmt, args, held_out=True)
+    samples = (datasets.load(args.data, fmt, model.layout, [i])[0] for i in ids)
+    result = evaluate(model, progress(samples, total=len(ids), desc="eval"), blobs=isinstance(model, BlobSegmenter))
+    result.update({"model": str(args.model), "ids": ids, "format": fmt})
+    if args.json:
+        print_json(result)
+    else:
+        print(json.dumps(result, indent=2, sort_keys=True))
+    return 0
+
+
+def add_summarize_args(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``data summarize``."""
+    p.add_argument("--data", required=True, type=Path)
+    p.add_argument("--format", choices=("cwfid", "agrigraph"))
+    p.add_argument("--k", required=True, type=int, help="number of images to keep")
+    p.add_argument("--out", required=True, type=Path, help="JSON file with the chosen image ids")
+    p.add_argument("--words", type=int, default=64, help="visual vocabulary size (k-means clusters)")
+    p.add_argument("--model", default="blob", help="blob model whose cNet gives the features")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    _add_selection(p)
+
+
+def run_summarize(args: argparse.Namespace) -> int:
+    """Pick the K images that best cover a folder (thesis Algorithm 2) and write their ids."""
+    from nodes.segmentation import datasets
+    from nodes.segmentation.segmenters import BlobSegmenter, load
+    from nodes.segmentation.summarize import summarize
+
+    fmt = args.format or datasets.detect_format(args.data)
+    model = load(args.model)
+    if not isinstance(model, BlobSegmenter):
+        raise SystemExit(f"error: summarization needs a blob model (cNet features); {args.model} is not one")
+    ids = _ids(args.data, fmt, args, held_out=False)
+    images = [datasets.load(args.data, fmt, model.layout, [i])[0].image
+              for i in progress(ids, total=len(ids), desc="features")]
+    chosen, info = summarize(model, images, args.k, args.words, args.seed)
+    result = {"k": args.k, "chosen": sorted(ids[i] for i in chosen), "order": [ids[i] for i in chosen],
+              "images": len(ids), **info}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    if args.json:
+        print_json(result)
+    else:
+        print(f"wrote {args.out}: {result['chosen']}")
+    return 0
+
+
+def register(commands: Commands) -> None:
+    """Add the segmentation commands."""
+    commands.add("train segmentation", run_train, configure=add_train_args,
+                 help="train the pixel-wise network or the sNet/cNet pipeline on real and/or synthetic images")
+    commands.add("eval segmentation", run_eval, configure=add_eval_args,
+                 help="evaluate a segmentation model on labelled images (IoU, accuracy, time)")
+    commands.add("data summarize", run_summarize, configure=add_summarize_args,
+                 help="choose K representative training images (bag of words + lazy greedy coverage)")

@@ -1,0 +1,197 @@
+"""The shipped segmentation models end to end: full image in, full-resolution labels out.
+
+* ``PixelSegmenter`` — the pixel-wise encoder-decoder (models ``pixel``, ``pixel-synth``).
+* ``BlobSegmenter`` — NDVI + sNet vegetation, cNet on a grid, blob voting (model ``blob``);
+  with ``mode="grid"`` the cNet grid labels are used as they are (thesis Table 2.3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from nodes.segmentation import MODEL_NAMES
+from nodes.segmentation.channels import check_layout
+from nodes.segmentation.patchnets import PatchNet, cnet, snet
+from nodes.segmentation.pixelnet import PixelNet
+from nodes.segmentation.vegetation import ndvi
+from nodes.segmentation.voting import blob_vote
+
+WEIGHTS_DIR = Path(__file__).parent / "weights"
+
+
+@dataclass
+class Segmentation:
+    """Result for one image: class ids and the confidence of the chosen class, both H x W."""
+
+    labels: np.ndarray
+    score: np.ndarray
+
+
+def to_tensor(image: np.ndarray) -> torch.Tensor:
+    """H x W x C uint8 (or float in [0, 255]) to 1 x C x H x W float in [0, 1]."""
+    return torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float().div_(255.0)
+
+
+def argmax3(logits: torch.Tensor) -> torch.Tensor:
+    """Argmax over the 3 class channels of N x 3 x H x W (much faster than ``argmax(1)`` on CPU)."""
+    a, b, c = logits[:, 0], logits[:, 1], logits[:, 2]
+    out = (b > a).to(torch.uint8)
+    return torch.where(c > torch.maximum(a, b), torch.full_like(out, 2), out)
+
+
+def upsample_nearest(plane: np.ndarray, stride: int, shape: tuple[int, int]) -> np.ndarray:
+    """Repeat each pixel ``stride`` x ``stride`` times and crop to ``shape``."""
+    if stride == 1:
+        return plane[: shape[0], : shape[1]]
+    return plane.repeat(stride, axis=0).repeat(stride, axis=1)[: shape[0], : shape[1]]
+
+
+def check_image(image: np.ndarray, channels: int) -> None:
+    """Raise ValueError unless ``image`` is H x W x ``channels`` uint8."""
+    if not isinstance(image, np.ndarray) or image.ndim != 3 or image.shape[2] != channels:
+        got = getattr(image, "shape", type(image).__name__)
+        raise ValueError(f"expected an H x W x {channels} image, got {got}")
+    if image.dtype != np.uint8:
+        raise ValueError(f"expected a uint8 image, got {image.dtype}")
+
+
+class PixelSegmenter:
+    """Pixel-wise segmentation with a ``PixelNet``."""
+
+    def __init__(self, net: PixelNet, layout: str) -> None:
+        self.net = net.eval()
+        self.layout = layout
+        check_layout(layout)
+
+    @torch.inference_mode()
+    def segment(self, image: np.ndarray) -> Segmentation:
+        """Labels and scores of one H x W x C uint8 image."""
+        check_image(image, self.net.in_channels)
+        logits = self.net(to_tensor(image))
+        labels = argmax3(logits)[0].numpy()
+        score = torch.softmax(logits, dim=1).amax(dim=1)[0].numpy()
+        s = self.net.out_stride
+        return Segmentation(upsample_nearest(labels, s, image.shape[:2]), upsample_nearest(score, s, image.shape[:2]))
+
+
+def band_index(layout: str, name: str) -> int:
+    """Index of band ``name`` in ``layout``."""
+    return check_layout(layout).index(name)
+
+
+def _pool(x: torch.Tensor, factor: int) -> torch.Tensor:
+    return F.avg_pool2d(x, factor, ceil_mode=True) if factor > 1 else x
+
+
+@dataclass
+class BlobParams:
+    """Settings of the two-stage pipeline (scales are integer downsampling factors)."""
+
+    ndvi_threshold: float = 0.2
+    snet_factor: int = 2
+    cnet_factor: int = 4
+    min_area: int = 4
+
+
+class BlobSegmenter:
+    """NDVI vegetation validated by sNet, classified by cNet, labelled blob by blob."""
+
+    def __init__(self, s_net: PatchNet, c_net: PatchNet, layout: str, params: BlobParams,
+                 mode: str = "blob") -> None:
+        bands = check_layout(layout)
+        if "nir" not in bands or "r" not in bands:
+            raise ValueError(f"the blob pipeline needs red and NIR bands (NDVI); layout {layout!r} has {bands}")
+        if mode not in ("blob", "grid"):
+            raise ValueError(f"mode must be 'blob' or 'grid', got {mode!r}")
+        self.snet, self.cnet = s_net.eval(), c_net.eval()
+        self.layout, self.params, self.mode = layout, params, mode
+
+    def vegetation(self, image: np.ndarray, x: torch.Tensor | None = None) -> np.ndarray:
+        """Vegetation mask at 1/snet_factor: NDVI above threshold and confirmed by sNet."""
+        p = self.params
+        x = _pool(to_tensor(image), p.snet_factor) if x is None else x
+        red = x[0, band_index(self.layout, "r")].numpy()
+        nir = x[0, band_index(self.layout, "nir")].numpy()
+        candidates = ndvi(red, nir) > p.ndvi_threshold
+        half = self.snet.patch_size // 2
+        logits = self.snet.dense(F.pad(x, (half,) * 4, mode="replicate"))
+        return candidates & (logits[0, 1] > logits[0, 0]).numpy()
+
+    def cnet_probs(self, image: np.ndarray, shape: tuple[int, int]) -> torch.Tensor:
+        """cNet class probabilities on its grid, bilinearly resampled to ``shape``: 1 x 3 x h x w."""
+        p = self.params
+        x = _pool(to_tensor(image), p.cnet_factor)
+        half, s = self.cnet.patch_size // 2, self.cnet.stride
+        x = F.pad(x, (half, half + s, half, half + s), mode="replicate")
+        probs = torch.softmax(self.cnet.grid(x), dim=1)
+        # grid cell i is centred on pixel i*s of the 1/cnet_factor image; map the centres of
+        # the 1/snet_factor pixels into grid coordinates and sample bilinearly
+        gh, gw = probs.shape[-2:]
+        ratio = p.snet_factor / p.cnet_factor
+
+        def axis(n: int, cells: int) -> torch.Tensor:
+            g = ((torch.arange(n, dtype=torch.float32) + 0.5) * ratio - 0.5) / s
+            return 2 * g / max(cells - 1, 1) - 1
+
+        gy, gx = torch.meshgrid(axis(shape[0], gh), axis(shape[1], gw), indexing="ij")
+        grid = torch.stack([gx, gy], dim=-1)[None]
+        return F.grid_sample(probs, grid, mode="bilinear", padding_mode="border", align_corners=True)
+
+    @torch.inference_mode()
+    def segment(self, image: np.ndarray) -> Segmentation:
+        """Labels and scores of one H x W x C uint8 image."""
+        check_image(image, len(check_layout(self.layout)))
+        p = self.params
+        x = _pool(to_tensor(image), p.snet_factor)
+        veg = self.vegetation(image, x)
+        probs = self.cnet_probs(image, veg.shape)[0].numpy()
+        if self.mode == "grid":
+            labels = np.where(veg, probs.argmax(axis=0), 0).astype(np.uint8)
+            score = np.where(labels > 0, probs.max(axis=0), 0).astype(np.float32)
+        else:
+            labels, score = blob_vote(veg, probs, p.min_area)
+        shape = image.shape[:2]
+        return Segmentation(upsample_nearest(labels, p.snet_factor, shape),
+                            upsample_nearest(score, p.snet_factor, shape))
+
+
+def save(path: Path, model: PixelSegmenter | BlobSegmenter, meta: dict) -> None:
+    """Write a segmenter's weights and settings (with ``meta``: command, data, scores) to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if isinstance(model, PixelSegmenter):
+        blob = {"kind": "pixel", "config": model.net.config(), "state": model.net.state_dict()}
+    else:
+        blob = {"kind": "blob", "params": vars(model.params),
+                "snet": model.snet.state_dict(), "cnet": model.cnet.state_dict(),
+                "in_channels": model.snet.convs[0].in_channels}
+    torch.save({**blob, "layout": model.layout, "meta": meta}, path)
+
+
+def load(name_or_path: str | Path, mode: str = "blob") -> PixelSegmenter | BlobSegmenter:
+    """A segmenter from a shipped model name (``pixel``, ``blob``, ``pixel-synth``) or a weights file."""
+    path = WEIGHTS_DIR / f"{name_or_path}.pt" if str(name_or_path) in MODEL_NAMES else Path(name_or_path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no weights at {path} (train them with `agrigraph train segmentation`)")
+    blob = torch.load(path, map_location="cpu", weights_only=True)
+    if blob["kind"] == "pixel":
+        net = PixelNet(**blob["config"])
+        net.load_state_dict(blob["state"])
+        return PixelSegmenter(net, blob["layout"])
+    if blob["kind"] == "blob":
+        s_net, c_net = snet(blob["in_channels"]), cnet(blob["in_channels"])
+        s_net.load_state_dict(blob["snet"])
+        c_net.load_state_dict(blob["cnet"])
+        return BlobSegmenter(s_net, c_net, blob["layout"], BlobParams(**blob["params"]), mode)
+    raise ValueError(f"{path}: unknown model kind {blob['kind']!r}")
+
+
+def meta(name_or_path: str | Path) -> dict:
+    """The metadata stored with a weights file."""
+    path = WEIGHTS_DIR / f"{name_or_path}.pt" if str(name_or_path) in MODEL_NAMES else Path(name_or_path)
+    return torch.load(path, map_location="cpu", weights_only=True)["meta"]

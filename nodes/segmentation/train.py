@@ -1,0 +1,165 @@
+"""Training of the pixel-wise network and of sNet/cNet on mixed real and synthetic sets.
+
+Seeded (numpy + torch), augmented (``augment``), with a checkpoint after every epoch.
+One epoch is ``steps`` optimizer steps on batches of random augmented crops; each crop
+comes from source ``i`` with probability ``mix[i]`` (so real and synthetic data mix in any
+proportion, whatever the sizes of the sets).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from nodes.segmentation.augment import augmented_crop
+from nodes.segmentation.channels import check_layout
+from nodes.segmentation.datasets import Sample
+from nodes.segmentation.patchnets import PatchNet, cnet, snet
+from nodes.segmentation.pixelnet import PixelNet
+from nodes.segmentation.segmenters import BlobParams, BlobSegmenter, PixelSegmenter
+
+
+@dataclass
+class TrainConfig:
+    """Hyper-parameters of one training run."""
+
+    kind: str = "pixel"          # "pixel" or "blob"
+    layout: str = "rnir"
+    epochs: int = 30
+    steps: int = 20              # optimizer steps per epoch
+    batch: int = 8
+    crop: int = 384              # crop side at full resolution (pixel net)
+    lr: float = 3e-3
+    seed: int = 0
+    width: int = 16
+    factor: int = 8
+    threads: int = 2
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("pixel", "blob"):
+            raise ValueError(f"kind must be 'pixel' or 'blob', got {self.kind!r}")
+        check_layout(self.layout)
+        for name in ("epochs", "steps", "batch", "crop", "width", "factor", "threads"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+
+class CropSampler:
+    """Random augmented crops from several sample sets drawn with probabilities ``mix``."""
+
+    def __init__(self, sources: list[list[Sample]], mix: list[float], rng: np.random.Generator) -> None:
+        if len(sources) != len(mix) or not sources:
+            raise ValueError(f"{len(sources)} sources but {len(mix)} mix weights")
+        if any(not s for s in sources):
+            raise ValueError("every training source needs at least one sample")
+        weights = np.asarray(mix, dtype=float)
+        if np.any(weights < 0) or weights.sum() <= 0:
+            raise ValueError(f"mix weights must be >= 0 with a positive sum, got {mix}")
+        self.sources, self.p, self.rng = sources, weights / weights.sum(), rng
+
+    def batch(self, n: int, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """N x C x size x size images in [0, 1] and N x size x size int64 labels."""
+        imgs, labs = [], []
+        for _ in range(n):
+            source = self.sources[self.rng.choice(len(self.sources), p=self.p)]
+            sample = source[self.rng.integers(len(source))]
+            img, lab = augmented_crop(sample.image, sample.labels, size, self.rng)
+            imgs.append(img)
+            labs.append(lab)
+        x = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).float().div_(255.0)
+        return x, torch.from_numpy(np.stack(labs)).long()
+
+
+def class_weights(sources: list[list[Sample]], n: int = 3) -> torch.Tensor:
+    """Inverse square-root class frequencies over all labelled pixels, mean 1."""
+    counts = sum(np.bincount(s.labels.ravel(), minlength=n)[:n] for src in sources for s in src)
+    freq = np.maximum(counts / counts.sum(), 1e-4)
+    w = freq ** -0.5
+    return torch.tensor(w / w.mean(), dtype=torch.float32)
+
+
+def _subsample(labels: torch.Tensor, stride: int, offset: int, cells: tuple[int, int]) -> torch.Tensor:
+    """Labels at pixels offset + k*stride, cropped to ``cells``."""
+    return labels[:, offset::stride, offset::stride][:, : cells[0], : cells[1]]
+
+
+def _fit(params: list, loss_fn: Callable[[], torch.Tensor], cfg: TrainConfig, checkpoint: Path | None,
+         state: Callable[[], dict], report: Callable[[int, float], None] | None) -> None:
+    opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=1e-5)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.epochs * cfg.steps)
+    for epoch in range(cfg.epochs):
+        losses = []
+        for _ in range(cfg.steps):
+            opt.zero_grad()
+            loss = loss_fn()
+            loss.backward()
+            opt.step()
+            sched.step()
+            losses.append(float(loss.detach()))
+        if checkpoint is not None:
+            torch.save({"epoch": epoch + 1, "config": asdict(cfg), **state()}, checkpoint)
+        if report is not None:
+            report(epoch + 1, float(np.mean(losses)))
+
+
+def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
+                checkpoint: Path | None = None,
+                report: Callable[[int, float], None] | None = None) -> PixelSegmenter:
+    """Train a ``PixelNet`` on random crops; returns the segmenter (eval mode)."""
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    sampler = CropSampler(sources, mix, np.random.default_rng(cfg.seed))
+    net = PixelNet(len(check_layout(cfg.layout)), width=cfg.width, factor=cfg.factor).train()
+    weight = class_weights(sources)
+
+    def loss_fn() -> torch.Tensor:
+        x, y = sampler.batch(cfg.batch, cfg.crop)
+        logits = net(x)
+        s = net.out_stride
+        return F.cross_entropy(logits, _subsample(y, s, s // 2, logits.shape[-2:]), weight=weight)
+
+    _fit(list(net.parameters()), loss_fn, cfg, checkpoint, lambda: {"state": net.state_dict()}, report)
+    return PixelSegmenter(net.eval(), cfg.layout)
+
+
+def _patch_loss(net: PatchNet, x: torch.Tensor, y: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """Cross entropy of every patch in the crops at once (grid forward; target = patch centre label)."""
+    logits = net.grid(x)
+    target = _subsample(y, net.stride, net.patch_size // 2, logits.shape[-2:])
+    return F.cross_entropy(logits, target, weight=weight)
+
+
+def train_blob(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
+               params: BlobParams | None = None, checkpoint: Path | None = None,
+               report: Callable[[int, float], None] | None = None) -> BlobSegmenter:
+    """Train sNet (vegetation vs not) and cNet (soil/crop/weed) on their downscaled crops."""
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    params = params or BlobParams()
+    channels = len(check_layout(cfg.layout))
+    s_net, c_net = snet(channels), cnet(channels)
+    sampler = CropSampler(sources, mix, np.random.default_rng(cfg.seed))
+    w3 = class_weights(sources)
+    w2 = torch.tensor([1.0, float(w3[1:].mean())])
+    s_crop = (s_net.patch_size + 63) * params.snet_factor
+    c_crop = (c_net.patch_size + 24 * c_net.stride) * params.cnet_factor
+
+    def pooled(n: int, size: int, factor: int) -> tuple[torch.Tensor, torch.Tensor]:
+        x, y = sampler.batch(n, size)
+        return F.avg_pool2d(x, factor), _subsample(y, factor, factor // 2, (size // factor,) * 2)
+
+    def loss_fn() -> torch.Tensor:
+        xs, ys = pooled(cfg.batch, s_crop, params.snet_factor)
+        xc, yc = pooled(cfg.batch, c_crop, params.cnet_factor)
+        return _patch_loss(s_net, xs, (ys > 0).long(), w2) + _patch_loss(c_net, xc, yc, w3)
+
+    s_net.train()
+    c_net.train()
+    _fit(list(s_net.parameters()) + list(c_net.parameters()), loss_fn, cfg, checkpoint,
+         lambda: {"snet": s_net.state_dict(), "cnet": c_net.state_dict()}, report)
+    return BlobSegmenter(s_net, c_net, cfg.layout, params)
