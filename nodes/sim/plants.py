@@ -1,8 +1,18 @@
-"""Plant instances of the field world (the geometry and look of each species live here too)."""
+"""Plant instances of the field world and the geometry and look of each species.
+
+A plant is a multi-layer radial arrangement of leaves (thesis 2.3): ``layers`` rings of
+``leaves per layer`` leaves, each ring rotated against the previous one, sizes set by the
+species and the growth stage. Leaves come from the kinematic vein chain in ``leaves``.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from nodes.sim.leaves import Leaf, pinnate_leaf, simple_leaf
 
 
 @dataclass(frozen=True)
@@ -16,3 +26,133 @@ class PlantInstance:
     yaw: float  # rotation about +z [rad]
     seed: int  # per-plant seed for its random shape
     is_crop: bool
+
+
+@dataclass(frozen=True)
+class SpeciesLook:
+    """Shape and reflectance parameters of one species."""
+
+    leaf_length: tuple[float, float]  # leaf length [m] at growth 0 and growth 1
+    leaves: tuple[int, int]  # leaves per plant at growth 0 and growth 1
+    layers: int  # rings of the radial arrangement
+    reflectance: tuple[float, float, float, float]  # healthy R, G, B, NIR reflectance
+    is_crop: bool
+
+
+SPECIES: dict[str, SpeciesLook] = {
+    "sugar_beet": SpeciesLook((0.012, 0.14), (2, 12), 3, (0.055, 0.13, 0.045, 0.52), True),
+    "carrot": SpeciesLook((0.012, 0.07), (2, 7), 2, (0.05, 0.12, 0.04, 0.48), True),
+    "capsella": SpeciesLook((0.008, 0.06), (4, 14), 2, (0.06, 0.13, 0.05, 0.55), False),
+    "galium": SpeciesLook((0.004, 0.018), (2, 5), 1, (0.06, 0.12, 0.05, 0.50), False),
+    "grass": SpeciesLook((0.02, 0.14), (1, 5), 1, (0.07, 0.12, 0.05, 0.45), False),
+    "matricaria": SpeciesLook((0.01, 0.05), (3, 10), 2, (0.06, 0.13, 0.05, 0.55), False),
+}
+
+
+def species_look(species: str) -> SpeciesLook:
+    """The look of ``species``; a clear error for an unknown name."""
+    try:
+        return SPECIES[species]
+    except KeyError:
+        raise ValueError(f"unknown plant species {species!r}; known: {sorted(SPECIES)}") from None
+
+
+def _check(plant: PlantInstance) -> None:
+    values = (plant.x, plant.y, plant.growth, plant.yaw)
+    if not all(isinstance(v, int | float) and np.isfinite(v) for v in values):
+        raise ValueError(f"plant has a non-finite or non-numeric pose/growth: {plant}")
+    if not 0.0 <= plant.growth <= 1.0:
+        raise ValueError(f"plant growth must be in [0, 1], got {plant.growth}")
+    species_look(plant.species)
+
+
+def _leaf(look: SpeciesLook, species: str, length: float, heading: float, growth: float,
+          rng: np.random.Generator) -> list[Leaf]:
+    """The leaf parts of one leaf of ``species`` (plant-local, before the plant's yaw)."""
+    if species == "sugar_beet":
+        return [simple_leaf(length, length * rng.uniform(0.5, 0.65), "ovate", heading,
+                            rng.uniform(0.35, 0.8), 0.06, rng.uniform(0.04, 0.1), rng)]
+    if species == "carrot":  # feathery compound leaf; the first (cotyledon) leaves are simple
+        if growth < 0.12:
+            return [simple_leaf(length, length * 0.12, "linear", heading, 0.5, 0.08, 0.08, rng, n_links=6)]
+        return pinnate_leaf(length, length * 0.42, length * rng.uniform(0.06, 0.1), heading,
+                            rng.uniform(0.3, 0.6), 0.12, 0.06, rng, pairs=int(rng.integers(3, 6)),
+                            rachis_width=max(0.0008, length * 0.025), leaflet_angle=rng.uniform(0.6, 1.0),
+                            order=2 if growth > 0.55 else 1)
+    if species == "matricaria":  # chamomile-like weed: finely divided, twice pinnate
+        return pinnate_leaf(length, length * 0.35, length * 0.035, heading, 0.25, 0.15, 0.05, rng,
+                            pairs=int(rng.integers(4, 7)), rachis_width=length * 0.03, leaflet_angle=1.0,
+                            order=2 if growth > 0.3 else 1)
+    if species == "capsella":  # rosette; young leaves are entire, later ones lobed
+        lobes = 0 if growth < 0.3 else int(rng.integers(2, 5))
+        return [simple_leaf(length, length * rng.uniform(0.3, 0.45), "spatulate", heading,
+                            rng.uniform(0.05, 0.25), 0.08, 0.03, rng, lobes=lobes, lobe_depth=0.45)]
+    if species == "galium":  # a stem with whorls of 6-8 narrow leaves at its nodes
+        return _galium_shoot(length, heading, rng)
+    if species == "grass":
+        return [simple_leaf(length, length * rng.uniform(0.03, 0.05), "linear", heading,
+                            rng.uniform(0.5, 1.0), 0.1, rng.uniform(0.1, 0.2), rng, n_links=12)]
+    raise ValueError(f"no leaf model for species {species!r}")
+
+
+def _galium_shoot(leaf_len: float, heading: float, rng: np.random.Generator) -> list[Leaf]:
+    """A Galium shoot: a thin stem chain with a whorl of narrow leaves at each node."""
+    nodes = int(rng.integers(2, 4))
+    stem_len = leaf_len * 1.6 * nodes
+    stem = simple_leaf(stem_len, max(0.0008, leaf_len * 0.1), "linear", heading, 0.3, 0.15, 0.05, rng,
+                       n_links=nodes * 2)
+    parts = [stem]
+    for k in range(1, nodes + 1):
+        origin = stem.chain[2 * k]
+        count = int(rng.integers(6, 9))
+        start = rng.uniform(0.0, 2.0 * np.pi)
+        size = leaf_len * (1.0 - 0.3 * (k - 1) / nodes)
+        for i in range(count):
+            parts.append(simple_leaf(size, size * 0.28, "lanceolate", start + 2.0 * np.pi * i / count,
+                                     0.2, 0.05, 0.05, rng, n_links=5, origin=origin))
+    return parts
+
+
+@lru_cache(maxsize=4096)
+def plant_leaves(plant: PlantInstance) -> tuple[Leaf, ...]:
+    """All leaf parts of ``plant`` in the map frame (x, y, z above the stem base), seeded by ``plant.seed``.
+
+    Leaves are ordered bottom layer first, so drawing them in order paints upper layers on top.
+    """
+    _check(plant)
+    look = species_look(plant.species)
+    rng = np.random.default_rng([int(plant.seed) & 0xFFFFFFFF, 7])
+    g = float(plant.growth)
+    count = round(look.leaves[0] + (look.leaves[1] - look.leaves[0]) * g)
+    base_len = look.leaf_length[0] + (look.leaf_length[1] - look.leaf_length[0]) * g
+    per_layer = max(1, int(np.ceil(count / look.layers)))
+    parts: list[Leaf] = []
+    golden = np.pi * (3.0 - np.sqrt(5.0))
+    for i in range(count):
+        layer = i // per_layer
+        # outer (older) layers are longer; inner layers rotated by the golden angle
+        size = base_len * (1.0 - 0.22 * layer) * rng.uniform(0.85, 1.15)
+        heading = 2.0 * np.pi * (i % per_layer) / per_layer + layer * golden + rng.normal(0.0, 0.2)
+        parts += _leaf(look, plant.species, size, heading, g, rng)
+    c, s = np.cos(plant.yaw), np.sin(plant.yaw)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    offset = np.array([plant.x, plant.y, 0.0])
+    return tuple(Leaf(p.outline @ rot.T + offset, p.chain @ rot.T + offset, p.half_width) for p in parts)
+
+
+def plant_reflectance(plant: PlantInstance) -> np.ndarray:
+    """R, G, B, NIR reflectance of ``plant``: the species' healthy values modulated by a seeded vigour.
+
+    Stressed or shaded plants (low vigour) reflect less NIR and more red (the red-edge weakens).
+    """
+    look = species_look(plant.species)
+    vigour = np.random.default_rng([int(plant.seed) & 0xFFFFFFFF, 11]).uniform(0.75, 1.1)
+    r, g, b, nir = look.reflectance
+    return np.array([r * (2.0 - vigour), g * (0.8 + 0.2 * vigour), b, nir * vigour])
+
+
+def plant_radius(plant: PlantInstance) -> float:
+    """An upper bound of the plant's horizontal extent from its stem [m] (for culling)."""
+    look = species_look(plant.species)
+    length = look.leaf_length[0] + (look.leaf_length[1] - look.leaf_length[0]) * float(plant.growth)
+    return 1.4 * length * (5.0 if plant.species == "galium" else 1.0)

@@ -1,0 +1,417 @@
+"""Downward RGB+NIR camera and top-down ortho renderers of the field world, with pixel labels.
+
+Pipeline (all numpy, vectorized): project every plant's leaf outlines, fill them with a
+scanline non-zero-winding rasterizer (one pass per plant), shade leaves along their vein
+chains, lay the world-fixed soil model (``soil``) under them with clod shading and the soft
+shadow of the canopy, then apply the camera: per-channel response, vignetting, a slight
+blur and sensor noise. Labels: 0 soil, 1 crop, 2 weed, exactly the filled plant pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from scipy import ndimage
+
+from nodes.sim.plants import PlantInstance, plant_leaves, plant_radius, plant_reflectance
+from nodes.sim.soil import SoilLook, clod_shading, soil_reflectance
+
+SOIL, CROP, WEED = 0, 1, 2
+_STEP = 4  # soil model resolution: every 4th pixel, bilinearly upsampled
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics; defaults: the JAI AD-130GE of the BoniRob (no distortion)."""
+
+    width: int = 1296
+    height: int = 966
+    fx: float = 2150.03686
+    fy: float = 2150.03686
+    cx: float = 649.2291
+    cy: float = 480.680634
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.width, int) and isinstance(self.height, int) and self.width > 1
+                and self.height > 1):
+            raise ValueError(f"CameraIntrinsics: width/height must be integers > 1, got {self.width}x{self.height}")
+        if not all(np.isfinite(v) for v in (self.fx, self.fy, self.cx, self.cy)) or self.fx <= 0 or self.fy <= 0:
+            raise ValueError(f"CameraIntrinsics: fx, fy must be positive and all values finite: {self}")
+
+
+@dataclass(frozen=True)
+class Light:
+    """Sun and sky: direction (azimuth from +x, counter-clockwise; elevation), brightness, shadows."""
+
+    sun_azimuth: float = 0.9
+    sun_elevation: float = 0.95
+    intensity: float = 1.0
+    shadow_strength: float = 0.45  # fraction of light a leaf blocks on the soil below
+    shadow_blur_m: float = 0.004  # penumbra width
+
+
+@dataclass(frozen=True)
+class CameraResponse:
+    """Sensor model: DN = offset + gain * reflectance * irradiance, per channel R, G, B, NIR.
+
+    Defaults are calibrated to the JAI AD-130 images of CWFID (docs/sim-render.md).
+    """
+
+    gain: tuple[float, float, float, float] = (190.0, 200.0, 200.0, 230.0)
+    offset: tuple[float, float, float, float] = (32.0, 18.0, 10.0, 10.0)
+    noise_std: float = 2.0  # DN, read + shot noise
+    vignetting: float = 0.25  # relative falloff in the image corners
+    blur: bool = True  # slight optical blur (3-tap binomial)
+
+
+@dataclass
+class RenderedImage:
+    """A rendered camera frame: ``rgb`` HxWx3 uint8, ``nir`` HxW uint8, ``labels`` HxW uint8."""
+
+    rgb: np.ndarray
+    nir: np.ndarray
+    labels: np.ndarray
+    canopy_height: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0), np.float32))
+
+
+class _Camera:
+    """Nadir pinhole at (x, y, z, yaw): image right = yaw direction, image down = yaw - 90°."""
+
+    def __init__(self, pose: tuple[float, ...], intrinsics: CameraIntrinsics, ground_z: float) -> None:
+        if len(pose) != 4:
+            raise ValueError(f"render_camera: pose must be (x, y, z, yaw), got {pose!r}")
+        values = [float(v) for v in pose] + [float(ground_z)]
+        if not all(np.isfinite(values)):
+            raise ValueError(f"render_camera: pose/ground_z must be finite, got pose={pose!r} ground_z={ground_z!r}")
+        self.x, self.y, self.z, yaw = values[:4]
+        self.ground_z = values[4]
+        self.h = self.z - self.ground_z
+        if self.h <= 0.0:
+            raise ValueError(f"render_camera: camera z {self.z} must be above the ground {self.ground_z}")
+        self.k = intrinsics
+        self.ex = np.array([np.cos(yaw), np.sin(yaw)])  # camera x axis in the map
+        self.ey = np.array([np.sin(yaw), -np.cos(yaw)])  # camera y axis (image down) in the map
+        self.shape = (intrinsics.height, intrinsics.width)
+        self.metres_per_pixel = self.h / intrinsics.fx
+        self.pixels_per_metre = intrinsics.fx / self.h  # on the ground plane
+
+    def project(self, pts: np.ndarray) -> np.ndarray:
+        """Pixel (u, v) of map points (N, 3) with z above the ground."""
+        d = pts[:, :2] - np.array([self.x, self.y])
+        depth = np.maximum(self.h - pts[:, 2], 1e-4)
+        u = self.k.fx * (d @ self.ex) / depth + self.k.cx
+        v = self.k.fy * (d @ self.ey) / depth + self.k.cy
+        return np.stack([u, v], axis=1)
+
+    def ground(self, cols: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Map (x, y) where the rays of pixels (cols, rows) meet the ground plane."""
+        xc = (cols - self.k.cx) / self.k.fx * self.h
+        yc = (rows - self.k.cy) / self.k.fy * self.h
+        return self.x + xc * self.ex[0] + yc * self.ey[0], self.y + xc * self.ex[1] + yc * self.ey[1]
+
+    def footprint_radius(self) -> float:
+        """Radius around (x, y) that contains the whole ground footprint [m]."""
+        return float(np.hypot(self.k.width, self.k.height) * self.metres_per_pixel)
+
+
+class _Ortho:
+    """Top-down orthographic map: column j at x = xmin + (j + 0.5) res, row i at y = ymax - (i + 0.5) res."""
+
+    def __init__(self, rect: tuple[float, float, float, float], resolution_m: float) -> None:
+        if len(rect) != 4 or not all(np.isfinite(rect)) or not np.isfinite(resolution_m) or resolution_m <= 0:
+            raise ValueError(f"render_ortho: bad rect {rect!r} or resolution {resolution_m!r}")
+        self.xmin, self.xmax, self.ymin, self.ymax = (float(v) for v in rect)
+        if self.xmax <= self.xmin or self.ymax <= self.ymin:
+            raise ValueError(f"render_ortho: rect must be (xmin, xmax, ymin, ymax) with max > min, got {rect!r}")
+        self.res = float(resolution_m)
+        w = round((self.xmax - self.xmin) / self.res)
+        h = round((self.ymax - self.ymin) / self.res)
+        if w < 2 or h < 2 or w * h > 64_000_000:
+            raise ValueError(f"render_ortho: {w}x{h} pixels is not a usable map size")
+        self.shape = (h, w)
+        self.metres_per_pixel = self.res
+        self.pixels_per_metre = 1.0 / self.res
+        self.x = 0.5 * (self.xmin + self.xmax)
+        self.y = 0.5 * (self.ymin + self.ymax)
+
+    def project(self, pts: np.ndarray) -> np.ndarray:
+        return np.stack([(pts[:, 0] - self.xmin) / self.res - 0.5, (self.ymax - pts[:, 1]) / self.res - 0.5], axis=1)
+
+    def ground(self, cols: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.xmin + (cols + 0.5) * self.res, self.ymax - (rows + 0.5) * self.res
+
+    def footprint_radius(self) -> float:
+        return float(np.hypot(self.xmax - self.xmin, self.ymax - self.ymin) / 2.0)
+
+
+def rasterize_parts(vertices: np.ndarray, sizes: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Top-most polygon index per pixel (-1: none) for many polygons at once, in painter's order.
+
+    ``vertices`` (V, 2) pixel (u, v) of all polygons concatenated, ``sizes`` (P,) their vertex
+    counts; a later polygon covers an earlier one. Pixel (row i, col j) is inside a polygon when
+    its centre (u=j, v=i) has a non-zero winding number (scanline crossings accumulated over
+    each polygon's clipped bounding box, one cumulative sum for all polygons).
+    """
+    h, w = shape
+    n_poly = len(sizes)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    u, v = vertices[:, 0], vertices[:, 1]
+    r0 = np.maximum(np.ceil(np.minimum.reduceat(v, starts)), 0).astype(np.int64)
+    r1 = np.minimum(np.floor(np.maximum.reduceat(v, starts)), h - 1).astype(np.int64)
+    c0 = np.maximum(np.ceil(np.minimum.reduceat(u, starts)), 0).astype(np.int64)
+    c1 = np.minimum(np.floor(np.maximum.reduceat(u, starts)), w - 1).astype(np.int64)
+    valid = (r1 >= r0) & (c1 >= c0)
+    rows_p = np.where(valid, r1 - r0 + 1, 0)
+    width_p = c1 - c0 + 2  # one extra column collects the crossings right of the box
+    area = rows_p * width_p
+    offset = np.cumsum(area) - area
+    nxt = np.arange(1, len(v) + 1)
+    nxt[starts + sizes - 1] = starts  # each polygon's last vertex closes on its first
+    u1, v1 = u[nxt], v[nxt]
+    poly = np.repeat(np.arange(n_poly), sizes)
+    orient = np.sign(np.add.reduceat(u * v1 - u1 * v, starts))
+    direction = np.where(v1 > v, 1.0, -1.0) * np.where(orient == 0, 1.0, orient)[poly]
+    start = np.maximum(np.ceil(np.minimum(v, v1)), r0[poly]).astype(np.int64)
+    stop = np.minimum(np.ceil(np.maximum(v, v1)), r1[poly] + 1).astype(np.int64)
+    counts = np.where(valid[poly], np.maximum(stop - start, 0), 0)
+    total = int(counts.sum())
+    top = np.full(h * w, -1, np.int64)
+    if total == 0:
+        return top.reshape(shape)
+    edge = np.repeat(np.arange(len(v)), counts)
+    row = start[edge] + (np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts))
+    t = (row - v[edge]) / (v1[edge] - v[edge])
+    pe = poly[edge]
+    col = np.clip(np.ceil(u[edge] + t * (u1[edge] - u[edge])) - c0[pe], 0, width_p[pe] - 1).astype(np.int64)
+    acc = np.bincount(offset[pe] + (row - r0[pe]) * width_p[pe] + col, weights=direction[edge],
+                      minlength=int(area.sum()))
+    # every box row sums to zero (closed outlines), so one running sum gives all winding numbers
+    inside = np.flatnonzero(np.abs(np.cumsum(acc)) > 0.5)
+    owner = np.searchsorted(offset, inside, side="right") - 1
+    owner = owner[area[owner] > 0]  # (zero-area boxes share an offset with their successor)
+    local = inside - offset[owner]
+    pix = (local // width_p[owner] + r0[owner]) * w + local % width_p[owner] + c0[owner]
+    np.maximum.at(top, pix, owner)
+    return top.reshape(shape)
+
+
+@dataclass(frozen=True)
+class _PackedPlant:
+    """A plant's leaf parts as flat arrays for the batched rasterizer and the leaf shading."""
+
+    vertices: np.ndarray  # (V, 3) all outlines concatenated (map frame, z above ground)
+    sizes: np.ndarray  # (P,) vertices per part
+    keys: np.ndarray  # (P, 3, 3) midrib base, middle and tip joints
+    half_width: np.ndarray  # (P,) largest half width [m]
+    gain: np.ndarray  # (P,) per-leaf brightness variation
+
+
+@lru_cache(maxsize=4096)
+def _packed(plant: PlantInstance) -> _PackedPlant:
+    parts = plant_leaves(plant)
+    keys = np.stack([np.stack([p.chain[0], p.chain[len(p.chain) // 2], p.chain[-1]]) for p in parts])
+    rng = np.random.default_rng([int(plant.seed) & 0xFFFFFFFF, 13])
+    return _PackedPlant(np.concatenate([p.outline for p in parts]), np.array([len(p.outline) for p in parts]),
+                        keys, np.array([p.half_width.max() for p in parts]), rng.uniform(0.85, 1.15, len(parts)))
+
+
+@dataclass
+class _Painted:
+    """The rasterized plants: full label/height images and the vegetation pixels' attributes."""
+
+    labels: np.ndarray  # (H, W) uint8
+    height: np.ndarray  # (H, W) float32 canopy height above the ground [m]
+    pix: np.ndarray  # (N,) flat indices of vegetation pixels
+    owner: np.ndarray  # (N,) index of the plant drawn there
+    shade: np.ndarray  # (N,) leaf shading factor
+
+
+def _paint(plants: list[PlantInstance], proj: _Camera | _Ortho) -> _Painted:
+    """Rasterize all plants in painter's order (later plants, and later parts of a plant, on top).
+
+    Leaf shading per pixel from its position on the part's midrib: lower parts are shaded by
+    upper ones, the blade curls away from the light towards its edges, leaves vary a little.
+    """
+    shape = proj.shape
+    labels = np.zeros(shape, np.uint8)
+    height = np.zeros(shape, np.float32)
+    if not plants:
+        empty = np.zeros(0, np.int64)
+        return _Painted(labels, height, empty, empty, np.zeros(0, np.float32))
+    packs = [_packed(p) for p in plants]
+    counts = [len(k.sizes) for k in packs]
+    top = rasterize_parts(proj.project(np.concatenate([k.vertices for k in packs])),
+                          np.concatenate([k.sizes for k in packs]), shape)
+    pix = np.flatnonzero(top >= 0)
+    part = top.ravel()[pix]
+    plant_of = np.repeat(np.arange(len(plants)), counts)
+    keys = np.concatenate([k.keys for k in packs])  # (P, 3, 3)
+    keys_uv = proj.project(keys.reshape(-1, 3)).reshape(-1, 3, 2)
+    base, axis = keys_uv[part, 0], keys_uv[part, 2] - keys_uv[part, 0]
+    length2 = np.maximum((axis**2).sum(axis=1), 1e-6)
+    rel = np.stack([pix % shape[1], pix // shape[1]], axis=1) - base
+    s = np.clip((rel * axis).sum(axis=1) / length2, 0.0, 1.0)
+    half_px = np.concatenate([k.half_width for k in packs])[part] * proj.pixels_per_metre + 0.75
+    lateral = np.minimum(np.abs(rel[:, 0] * axis[:, 1] - rel[:, 1] * axis[:, 0]) / np.sqrt(length2) / half_px, 1.0)
+    z0, zm, z1 = keys[part, 0, 2], keys[part, 1, 2], keys[part, 2, 2]
+    z = np.maximum(z0 * (1 - s) * (1 - 2 * s) + 4 * zm * s * (1 - s) + z1 * s * (2 * s - 1), 0.0)
+    zmax = np.array([max(float(k.keys[:, :, 2].max()), 1e-4) for k in packs])[plant_of[part]]
+    gain = np.concatenate([k.gain for k in packs])[part]
+    shade = (0.72 + 0.38 * np.minimum(z / zmax, 1.0)) * (1.0 - 0.18 * lateral**2) * gain
+    crop = np.array([p.is_crop for p in plants])[plant_of[part]]
+    labels.ravel()[pix] = np.where(crop, CROP, WEED)
+    height.ravel()[pix] = z
+    return _Painted(labels, height, pix, plant_of[part], shade.astype(np.float32))
+
+
+def _upsample(coarse: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Bilinear upsampling of a 2D grid sampled at every ``_STEP``-th pixel to ``shape``."""
+    h, w = shape
+    hc, wc = coarse.shape
+    rows = np.empty(((hc - 1) * _STEP, wc), np.float32)
+    for j in range(_STEP):
+        f = np.float32(j / _STEP)
+        np.multiply(coarse[:-1], 1 - f, out=rows[j::_STEP])
+        rows[j::_STEP] += f * coarse[1:]
+    rows = rows[:h]
+    out = np.empty((h, (wc - 1) * _STEP), np.float32)
+    for j in range(_STEP):
+        f = np.float32(j / _STEP)
+        np.multiply(rows[:, :-1], 1 - f, out=out[:, j::_STEP])
+        out[:, j::_STEP] += f * rows[:, 1:]
+    return out[:, :w]
+
+
+def _soft_shadow(labels: np.ndarray, height: np.ndarray, proj: _Camera | _Ortho, light: Light,
+                 grid: tuple[int, int]) -> np.ndarray:
+    """Shadow density (0..1) of the canopy on the ground, on the soil grid, offset away from the sun."""
+    h, w = labels.shape
+    hc, wc = grid
+    veg = np.zeros((hc * _STEP, wc * _STEP), np.float32)
+    veg[:h, :w] = labels > 0
+    cover = veg.reshape(hc, _STEP, wc, _STEP).mean(axis=(1, 3))
+    mean_h = float(height.sum() / max(veg.sum(), 1.0))
+    reach = mean_h / np.tan(max(light.sun_elevation, 0.05)) / (proj.metres_per_pixel * _STEP)
+    d_map = -np.array([np.cos(light.sun_azimuth), np.sin(light.sun_azimuth)])
+    if isinstance(proj, _Camera):
+        shift = (float(d_map @ proj.ey) * reach, float(d_map @ proj.ex) * reach)
+    else:
+        shift = (-d_map[1] * reach, d_map[0] * reach)
+    moved = ndimage.shift(cover, shift, order=1, mode="constant")
+    sigma = max(light.shadow_blur_m / (proj.metres_per_pixel * _STEP), 0.5)
+    return ndimage.gaussian_filter(np.maximum(moved, cover * 0.6), sigma)
+
+
+def _vignette(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int], strength: float) -> np.ndarray:
+    """Radial irradiance falloff 1 - strength r² at pixels (rows, cols); r = 1 in the image corners."""
+    r = (rows - shape[0] / 2) / (shape[0] / 2)
+    c = (cols - shape[1] / 2) / (shape[1] / 2)
+    return 1.0 - strength * (r**2 + c**2) / 2.0
+
+
+def _blur(img: np.ndarray) -> None:
+    """In-place separable 3-tap binomial blur [1, 2, 1] / 4 (the slight optical blur)."""
+    t = img[:-2] + img[2:]
+    t *= np.float32(0.25)
+    img[1:-1] *= np.float32(0.5)
+    img[1:-1] += t
+    t = img[:, :-2] + img[:, 2:]
+    t *= np.float32(0.25)
+    img[:, 1:-1] *= np.float32(0.5)
+    img[:, 1:-1] += t
+
+
+def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: int, light: Light, soil: SoilLook,
+            response: CameraResponse, noise_seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Digital numbers (4, H, W) uint8 in R, G, B, NIR, labels and canopy height of a projected scene.
+
+    DN = offset + gain · vignetting · irradiance · reflectance, then blur and sensor noise.
+    """
+    shape = proj.shape
+    reach = proj.footprint_radius()
+    visible = [p for p in plants if np.hypot(p.x - proj.x, p.y - proj.y) <= reach + plant_radius(p)]
+    visible.sort(key=plant_radius)  # small plants first: the larger canopy covers them
+    painted = _paint(visible, proj)
+    rows = np.arange(0, shape[0] + _STEP - 1, _STEP, dtype=np.float64)
+    cols = np.arange(0, shape[1] + _STEP - 1, _STEP, dtype=np.float64)
+    gx, gy = proj.ground(*np.meshgrid(cols, rows))
+    refl = soil_reflectance(gx, gy, seed=soil_seed, look=soil)
+    lit = clod_shading(gx, gy, seed=soil_seed, look=soil, sun_azimuth=light.sun_azimuth,
+                       sun_elevation=light.sun_elevation)
+    shadow = _soft_shadow(painted.labels, painted.height, proj, light, gx.shape)
+    lit = lit * (1.0 - light.shadow_strength * np.clip(shadow, 0.0, 1.0)) * light.intensity
+    lit = lit * _vignette(rows[:, None], cols[None, :], shape, response.vignetting)
+    vig_veg = _vignette(painted.pix // shape[1], painted.pix % shape[1], shape, response.vignetting)
+    veg_irr = painted.shade * vig_veg * light.intensity
+    table = np.stack([plant_reflectance(p) for p in visible]) if visible else np.zeros((0, 4))
+    rng = np.random.default_rng([int(noise_seed) & 0xFFFFFFFF, 17])
+    out = np.empty((4, *shape), np.uint8)
+    for ch in range(4):
+        gain, offset = response.gain[ch], response.offset[ch]
+        img = _upsample((offset + gain * refl[..., ch] * lit).astype(np.float32), shape)
+        img.ravel()[painted.pix] = offset + gain * table[painted.owner, ch] * veg_irr
+        if response.blur:
+            _blur(img)
+        if response.noise_std > 0:
+            # sum of two uniform bytes: triangular, near-Gaussian noise with std 104.5 before scaling
+            raw = np.frombuffer(rng.bytes(2 * img.size), np.uint8).reshape(2, *shape)
+            noise = raw[0].astype(np.float32)
+            noise += raw[1]
+            noise -= np.float32(255.0 - 104.5 * 0.5 / response.noise_std)  # + 0.5 rounds to nearest
+            noise *= np.float32(response.noise_std / 104.5)
+            img += noise
+        else:
+            img += np.float32(0.5)
+        np.clip(img, 0, 255, out=img)
+        out[ch] = img
+    return out, painted.labels, painted.height
+
+
+def render_camera(
+    plants: list[PlantInstance],
+    pose: tuple[float, float, float, float],
+    intrinsics: CameraIntrinsics | None = None,
+    *,
+    ground_z: float = 0.0,
+    soil_seed: int = 0,
+    light: Light | None = None,
+    soil: SoilLook | None = None,
+    response: CameraResponse | None = None,
+    noise_seed: int = 0,
+) -> RenderedImage:
+    """Render the nadir RGB+NIR camera at ``pose = (x, y, z, yaw)`` (map frame) over flat ground ``ground_z``.
+
+    The camera looks down -z; image columns run along the yaw direction, image rows along
+    yaw - 90° (with yaw = 0: right = +x, down = -y). A plant point P projects to
+    u = fx (P - C)·ex / (z - Pz) + cx, v = fy (P - C)·ey / (z - Pz) + cy.
+    Labels are 0 soil, 1 crop, 2 weed exactly on the drawn plant pixels (before the optical
+    blur). Same inputs give identical bytes (``noise_seed`` seeds the sensor noise).
+    """
+    proj = _Camera(tuple(pose), intrinsics or CameraIntrinsics(), ground_z)
+    dn, labels, height = _render(plants, proj, soil_seed=soil_seed, light=light or Light(), soil=soil or SoilLook(),
+                                 response=response or CameraResponse(), noise_seed=noise_seed)
+    return RenderedImage(np.ascontiguousarray(np.moveaxis(dn[:3], 0, -1)), dn[3], labels, height)
+
+
+def render_ortho(
+    plants: list[PlantInstance],
+    rect: tuple[float, float, float, float],
+    resolution_m: float,
+    *,
+    soil_seed: int = 0,
+    light: Light | None = None,
+    soil: SoilLook | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Top-down orthographic map of ``rect = (xmin, xmax, ymin, ymax)`` at ``resolution_m`` per pixel.
+
+    Returns (rgb HxWx3 uint8, nir HxW uint8, labels HxW uint8, canopy_height_m HxW float32 above
+    the ground). Row 0 is the +y edge (row index grows along -y), column 0 the -x edge: pixel
+    (i, j) covers the cell centred at x = xmin + (j + 0.5) res, y = ymax - (i + 0.5) res.
+    No sensor noise, vignetting or blur (it is a map, not a photo).
+    """
+    proj = _Ortho(tuple(rect), resolution_m)
+    dn, labels, height = _render(plants, proj, soil_seed=soil_seed, light=light or Light(), soil=soil or SoilLook(),
+                                 response=CameraResponse(noise_std=0.0, vignetting=0.0, blur=False), noise_seed=0)
+    return np.ascontiguousarray(np.moveaxis(dn[:3], 0, -1)), dn[3], labels, height

@@ -1,0 +1,74 @@
+"""Soil look: textures blended by fractal noise, clod micro-relief, moisture, stones (world-fixed).
+
+Everything is a function of map coordinates (x, y) and a seed, so overlapping images of the
+same field show the same soil. Returns reflectance per band (R, G, B, NIR) and a micro-relief
+shading factor for a given sun direction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nodes.sim.noise import fractal_noise
+
+
+@dataclass(frozen=True)
+class SoilLook:
+    """Parameters of the soil model (reflectances are dry-soil values in R, G, B, NIR)."""
+
+    dark: tuple[float, float, float, float] = (0.17, 0.14, 0.11, 0.19)  # humus-rich texture
+    light: tuple[float, float, float, float] = (0.27, 0.23, 0.18, 0.28)  # silty / dry crust texture
+    moisture: float = 0.35  # mean wetness in [0, 1]; wet soil is darker, NIR drops less than visible
+    clod_scale_m: float = 0.035  # size of clods
+    clod_relief: float = 1.2  # slope gain of the clod relief (stronger = harsher shading)
+    stone_fraction: float = 0.015  # share of the ground covered by pebbles
+    stone: tuple[float, float, float, float] = (0.42, 0.38, 0.36, 0.36)
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.moisture <= 1.0:
+            raise ValueError(f"SoilLook.moisture must be in [0, 1], got {self.moisture}")
+        if not 0.0 <= self.stone_fraction < 0.5:
+            raise ValueError(f"SoilLook.stone_fraction must be in [0, 0.5), got {self.stone_fraction}")
+
+
+def soil_reflectance(x: np.ndarray, y: np.ndarray, *, seed: int, look: SoilLook) -> np.ndarray:
+    """Soil reflectance (..., 4) in R, G, B, NIR at map coordinates ``(x, y)``.
+
+    Two textures blended by noise, darkened by a noise moisture field (water absorbs more in
+    the visible than in NIR), with pebbles where a high-frequency noise exceeds a threshold.
+    """
+    blend = 0.5 + 0.5 * fractal_noise(x, y, seed=seed, scale=0.25, octaves=3) * 1.8
+    blend = np.clip(blend, 0.0, 1.0)[..., None]
+    refl = np.asarray(look.dark) * (1.0 - blend) + np.asarray(look.light) * blend
+    wet = np.clip(look.moisture + 0.6 * fractal_noise(x, y, seed=seed + 1, scale=0.6, octaves=2), 0.0, 1.0)
+    refl = refl * (1.0 - wet[..., None] * np.array([0.45, 0.45, 0.45, 0.3]))
+    if look.stone_fraction > 0.0:
+        pebble = fractal_noise(x, y, seed=seed + 2, scale=0.012, octaves=2)
+        threshold = np.quantile(pebble, 1.0 - look.stone_fraction) if pebble.size > 64 else 0.45
+        stones = np.clip((pebble - threshold) * 25.0, 0.0, 1.0)[..., None]
+        refl = refl * (1.0 - stones) + np.asarray(look.stone) * stones
+    return refl
+
+
+def clod_shading(x: np.ndarray, y: np.ndarray, *, seed: int, look: SoilLook, sun_azimuth: float,
+                 sun_elevation: float) -> np.ndarray:
+    """Lambertian shading of the clod micro-relief (ridged noise) for a sun direction; ~1 on flat soil.
+
+    ``x, y`` is a 2D grid (rows, cols) that is affine in the indices (a nadir camera or an
+    ortho map), so the relief slope follows from index differences and the grid's Jacobian.
+    """
+    ridged = 1.0 - np.abs(fractal_noise(x, y, seed=seed + 3, scale=look.clod_scale_m, octaves=4))
+    relief = (ridged**2) * (look.clod_relief * 0.2 * look.clod_scale_m)  # metres
+    d_row, d_col = np.gradient(relief)
+    jac = np.array([[x[0, 1] - x[0, 0], x[1, 0] - x[0, 0]], [y[0, 1] - y[0, 0], y[1, 0] - y[0, 0]]])
+    # grad_pixel = J^T grad_world  ->  grad_world = J^-T grad_pixel
+    inv_t = np.linalg.inv(jac).T
+    gx = inv_t[0, 0] * d_col + inv_t[0, 1] * d_row
+    gy = inv_t[1, 0] * d_col + inv_t[1, 1] * d_row
+    sun = np.array([np.cos(sun_elevation) * np.cos(sun_azimuth), np.cos(sun_elevation) * np.sin(sun_azimuth),
+                    np.sin(sun_elevation)])
+    lambert = (-gx * sun[0] - gy * sun[1] + sun[2]) / np.sqrt(gx**2 + gy**2 + 1.0)
+    crevice = 0.55 + 0.45 * ridged  # deep cracks between clods get little sky light
+    return np.clip(lambert / max(sun[2], 1e-3), 0.0, 1.6) * crevice
