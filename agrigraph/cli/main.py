@@ -10,6 +10,8 @@ from agrigraph.cli.registry import Commands
 # Modules with a ``register(commands)`` function, in help order.
 COMMAND_MODULES = (
     "agrigraph.cli.core",
+    "nodes.segmentation.cli",
+    "nodes.fusion.cli",
 )
 
 

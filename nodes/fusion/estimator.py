@@ -291,26 +291,30 @@ class MultiCueEstimator:
         """Every factor that node ``nd`` brings: binary ones to ``prev``, unary ones, MRF."""
         p, k = self.p, nd.k
         pose_k = guesses[k]
+        lin = gtsam.Values()
+        lin.insert(X(k), pose_k)
+        if prev is not None:
+            lin.insert(X(prev.k), self._guess_or_estimate(prev.k, guesses))
         if prev is None:
             gps_known = "gps" in self.cues
             self._add_factor(graph, F.prior_factor(X(k), pose_k, 0.5 if gps_known else 1e-3,
                                                    5.0 if gps_known else 1e-3), "prior")
         else:
-            self._binary_factors(prev, nd, self._guess_or_estimate(prev.k, guesses), pose_k, graph)
+            self._binary_factors(prev, nd, lin, graph)
         if nd.gps is not None:
             self._add_factor(graph, F.gps_factor(X(k), nd.gps[:3], nd.gps[3:12].reshape(3, 3), nd.gps[12:15],
                                                  p.gps_kernel, p.gps_kernel_k), "gps")
         if nd.up is not None:
             self._add_factor(graph, F.attitude_factor(X(k), nd.up, p.imu_sigma_rad), "imu")
         if "dem" in self.cues:
-            self._dem_factor(k, pose_k, graph)
+            self._dem_factor(k, lin, graph)
         if "mrf" in self.cues:
-            self._mrf_rows(nd, pose_k, guesses, graph)
+            self._mrf_rows(nd, lin, graph)
         if nd.scan is not None and self.lidar_registration is not None:
             for factor in self.lidar_registration.factors(self, nd, guesses):
                 self._add_factor(graph, factor, "lidar")
 
-    def _binary_factors(self, prev: NodeData, nd: NodeData, pose_prev: gtsam.Pose3, pose_k: gtsam.Pose3,
+    def _binary_factors(self, prev: NodeData, nd: NodeData, lin: gtsam.Values,
                         graph: gtsam.NonlinearFactorGraph) -> None:
         p = self.p
         i, j = X(prev.k), X(nd.k)
@@ -331,10 +335,11 @@ class MultiCueEstimator:
                 self._add_factor(graph, F.visual_odom_factor(i, j, delta, dist, p.vo_sigma_rot, p.vo_sigma_xy,
                                                              p.vo_sigma_z), "vo")
         if "mrf" in self.cues:
-            self._add_factor(graph, F.mrf_factor(i, j, pose_prev, pose_k, p.mrf_sigma_m, max(dist, 1e-3)), "mrf")
+            self._add_factor(graph, F.mrf_factor(i, j, lin, p.mrf_sigma_m, max(dist, 1e-3)), "mrf")
             self.linear_specs.append(("mrf", prev.k, nd.k, max(dist, 1e-3)))
 
-    def _dem_factor(self, k: int, pose: gtsam.Pose3, graph: gtsam.NonlinearFactorGraph) -> None:
+    def _dem_factor(self, k: int, lin: gtsam.Values, graph: gtsam.NonlinearFactorGraph) -> None:
+        pose = lin.atPose3(X(k))
         if self.dem is None:
             self.counters["dem_missing"] += 1
             return
@@ -344,22 +349,22 @@ class MultiCueEstimator:
         if not np.isfinite(h):
             self.counters["dem_outside"] += 1
             return
-        self._add_factor(graph, F.dem_prior(X(k), pose, h, gx, gy, self.p.dem_sigma_m, self.p.base_height_m), "dem")
+        self._add_factor(graph, F.dem_prior(X(k), lin, h, gx, gy, self.p.dem_sigma_m, self.p.base_height_m), "dem")
         self.linear_specs.append(("dem", k))
 
-    def _mrf_rows(self, nd: NodeData, pose_k: gtsam.Pose3, guesses: dict[int, gtsam.Pose3],
-                  graph: gtsam.NonlinearFactorGraph) -> None:
+    def _mrf_rows(self, nd: NodeData, lin: gtsam.Values, graph: gtsam.NonlinearFactorGraph) -> None:
         """MRF factors to the spatially nearest nodes of adjacent rows still inside the window."""
         first = self._window_first
         last = len(self.nodes)
         if last - first <= 0:
             return
         ids = np.arange(first, last)
-        xy = pose_k.translation()[:2]
+        xy = lin.atPose3(X(nd.k)).translation()[:2]
         for j, d in row_neighbours(self.poses[first:last, 9:11], ids, xy, nd.k, self.p.mrf_radius_m,
                                    self.p.mrf_min_gap_nodes, self.p.mrf_rows):
-            self._add_factor(graph, F.mrf_factor(X(j), X(nd.k), self._pose(j), pose_k, self.p.mrf_sigma_m, d),
-                             "mrf")
+            if not lin.exists(X(j)):
+                lin.insert(X(j), self._pose(j))
+            self._add_factor(graph, F.mrf_factor(X(j), X(nd.k), lin, self.p.mrf_sigma_m, d), "mrf")
             self.linear_specs.append(("mrf", j, nd.k, d))
 
     # ------------------------------------------------------------------ output
@@ -384,20 +389,21 @@ class MultiCueEstimator:
 
     # ------------------------------------------------------------------ batch
     def _linear_factors(self, values: gtsam.Values) -> gtsam.NonlinearFactorGraph:
+        """DEM and MRF factors relinearized at ``values`` (DEM looked up for all nodes at once)."""
         graph = gtsam.NonlinearFactorGraph()
-        for spec in self.linear_specs:
-            if spec[0] == "dem":
-                k = spec[1]
-                pose = values.atPose3(X(k))
-                x, y = pose.translation()[:2]
-                h = float(self.dem.at(x, y))
-                gx, gy = (float(g) for g in self.dem.gradient(x, y))
+        dem_keys = [spec[1] for spec in self.linear_specs if spec[0] == "dem"]
+        if dem_keys and self.dem is not None:
+            xy = np.array([values.atPose3(X(k)).translation()[:2] for k in dem_keys])
+            heights = self.dem.at(xy[:, 0], xy[:, 1])
+            gx, gy = self.dem.gradient(xy[:, 0], xy[:, 1])
+            for k, h, ax, ay in zip(dem_keys, heights, gx, gy, strict=True):
                 if np.isfinite(h):
-                    graph.add(F.dem_prior(X(k), pose, h, gx, gy, self.p.dem_sigma_m, self.p.base_height_m))
-            else:
+                    graph.add(F.dem_prior(X(k), values, float(h), float(ax), float(ay), self.p.dem_sigma_m,
+                                          self.p.base_height_m))
+        for spec in self.linear_specs:
+            if spec[0] == "mrf":
                 _, i, j, d = spec
-                graph.add(F.mrf_factor(X(i), X(j), values.atPose3(X(i)), values.atPose3(X(j)),
-                                       self.p.mrf_sigma_m, d))
+                graph.add(F.mrf_factor(X(i), X(j), values, self.p.mrf_sigma_m, d))
         return graph
 
     def batch(self) -> tuple[np.ndarray, int, float]:

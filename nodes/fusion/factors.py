@@ -105,36 +105,35 @@ def _z_row(pose: gtsam.Pose3) -> np.ndarray:
     return np.concatenate([np.zeros(3), pose.rotation().matrix()[2]])
 
 
-def _linear(keys_and_poses: list[tuple[int, gtsam.Pose3]], rows: list[np.ndarray], residual: float,
-            sigma: float) -> gtsam.LinearContainerFactor:
-    values = gtsam.Values()
-    for key, pose in keys_and_poses:
-        values.insert(key, pose)
+def _linear(keys: list[int], rows: list[np.ndarray], residual: float, sigma: float,
+            values: gtsam.Values) -> gtsam.LinearContainerFactor:
+    """r + J delta as a LinearContainerFactor linearized at ``values`` (which holds ``keys``)."""
     model = gtsam.noiseModel.Isotropic.Sigma(1, sigma)
     b = np.array([-residual])
-    if len(rows) == 1:
-        jf = gtsam.JacobianFactor(keys_and_poses[0][0], rows[0].reshape(1, 6), b, model)
+    if len(keys) == 1:
+        jf = gtsam.JacobianFactor(keys[0], rows[0].reshape(1, 6), b, model)
     else:
-        jf = gtsam.JacobianFactor(keys_and_poses[0][0], rows[0].reshape(1, 6),
-                                  keys_and_poses[1][0], rows[1].reshape(1, 6), b, model)
+        jf = gtsam.JacobianFactor(keys[0], rows[0].reshape(1, 6), keys[1], rows[1].reshape(1, 6), b, model)
     return gtsam.LinearContainerFactor(jf, values)
 
 
-def dem_prior(k: int, pose: gtsam.Pose3, height: float, grad_x: float, grad_y: float, sigma_m: float,
+def dem_prior(k: int, values: gtsam.Values, height: float, grad_x: float, grad_y: float, sigma_m: float,
               base_height_m: float = 0.0) -> gtsam.LinearContainerFactor:
-    """DEM altitude prior r = z - (h(x, y) + base_height), linearized at ``pose`` (bilinear h, 3.2.2)."""
+    """DEM altitude prior r = z - (h(x, y) + base_height), bilinear h, linearized at ``values[k]`` (3.2.2)."""
+    pose = values.atPose3(k)
     r = pose.rotation().matrix()
     row = np.concatenate([np.zeros(3), r[2] - grad_x * r[0] - grad_y * r[1]])
     residual = float(pose.translation()[2] - height - base_height_m)
-    return _linear([(k, pose)], [row], residual, sigma_m)
+    return _linear([k], [row], residual, sigma_m, values)
 
 
-def mrf_factor(ki: int, kj: int, pose_i: gtsam.Pose3, pose_j: gtsam.Pose3, sigma_m: float,
+def mrf_factor(ki: int, kj: int, values: gtsam.Values, sigma_m: float,
                distance_m: float) -> gtsam.LinearContainerFactor:
-    """MRF altitude smoothness r = z_j - z_i with weight 1/distance (sigma * sqrt(d)), linearized."""
+    """MRF altitude smoothness r = z_j - z_i, weight 1/distance (sigma * sqrt(d)), linearized at ``values``."""
+    pose_i, pose_j = values.atPose3(ki), values.atPose3(kj)
     residual = float(pose_j.translation()[2] - pose_i.translation()[2])
     sigma = sigma_m * np.sqrt(max(distance_m, 0.05))
-    return _linear([(ki, pose_i), (kj, pose_j)], [-_z_row(pose_i), _z_row(pose_j)], residual, sigma)
+    return _linear([ki, kj], [-_z_row(pose_i), _z_row(pose_j)], residual, sigma, values)
 
 
 def lidar_factor(ki: int, kj: int, delta: gtsam.Pose3, information: np.ndarray) -> gtsam.BetweenFactorPose3:

@@ -51,7 +51,7 @@ class FusionParams:
     lidar_voxel_m: float = 0.1
     lidar_max_corr_m: float = 0.3
     init_distance_m: float = 2.0         # GPS track length used to align odometry to the map
-    batch_passes: int = 2                # LM runs, DEM/MRF relinearized between them
+    batch_passes: int = 1                # LM runs, DEM/MRF relinearized before each
 
     def __post_init__(self) -> None:
         parse_cues(self.cues)

@@ -1,0 +1,162 @@
+"""Localization accuracy of a recording: the pose graph (sliding / batch) or the EKF baseline vs truth."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agrigraph.record import read_messages
+from nodes.fusion import convert
+from nodes.fusion.ekf import Ekf
+from nodes.fusion.estimator import MultiCueEstimator
+from nodes.fusion.feeder import TOPIC_KINDS, Feeder
+from nodes.fusion.geometry import rot3
+from nodes.fusion.params import FusionParams
+
+TRUTH = "/ugv/ground_truth"
+
+
+class EvaluationError(RuntimeError):
+    """The recording lacks what the evaluation needs."""
+
+
+def load(path: str | Path) -> list[tuple[str, Any]]:
+    """(topic, message) of the contract topics and the ground truth, in log-time order."""
+    topics = [*TOPIC_KINDS, TRUTH]
+    out = [(r.topic, r.message) for r in read_messages(path, topics=topics)]
+    if not any(t == TRUTH for t, _ in out):
+        raise EvaluationError(f"{path}: no {TRUTH} messages; the evaluation needs the ground truth")
+    return out
+
+
+class Truth:
+    """Ground-truth base_link trajectory, interpolated linearly."""
+
+    def __init__(self, records: list[tuple[str, Any]]) -> None:
+        rows = []
+        for topic, msg in records:
+            if topic == TRUTH:
+                p, q = msg.pose.position, msg.pose.orientation
+                rows.append([convert.stamp_s(msg), p.x, p.y, p.z, q.x, q.y, q.z, q.w])
+        a = np.array(rows)
+        self.t, self.xyz, self.quat = a[:, 0], a[:, 1:4], a[:, 4:8]
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        """Positions at stamps ``t``."""
+        return np.column_stack([np.interp(t, self.t, self.xyz[:, i]) for i in range(3)])
+
+    def point(self, t: float, offset: np.ndarray) -> np.ndarray:
+        """Map position of a point fixed in base_link (e.g. the GPS antenna) at ``t``."""
+        i = int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
+        return self.position(np.array([t]))[0] + rot3(self.quat[i]).matrix() @ offset
+
+
+def metrics(t: np.ndarray, xyz: np.ndarray, truth: Truth, gps_rmse: float) -> dict[str, Any]:
+    """RMSE, max and mean absolute per-axis error of base_link positions at stamps ``t``."""
+    inside = (t >= truth.t[0]) & (t <= truth.t[-1])
+    err = xyz[inside] - truth.position(t[inside])
+    norm = np.linalg.norm(err, axis=1)
+    rmse = float(np.sqrt(np.mean(norm**2)))
+    return {"rmse_m": rmse, "max_m": float(norm.max()), "err_xyz_m": [float(v) for v in np.abs(err).mean(axis=0)],
+            "rmse_gps_m": gps_rmse, "improvement": 1.0 - rmse / gps_rmse if gps_rmse > 0 else float("nan")}
+
+
+def raw_gps_rmse(records: list[tuple[str, Any]], truth: Truth) -> float:
+    """3-D RMSE of the raw GPS antenna fixes against the true antenna position."""
+    feeder = Feeder(MultiCueEstimator(FusionParams(cues="wo")))
+    errors = []
+    for topic, msg in records:
+        kind = TOPIC_KINDS.get(topic)
+        if kind in ("tf_static", "datum"):
+            feeder.feed(kind, msg)
+        elif kind == "gps":
+            try:
+                t, pos, _, lever = convert.gps(msg, feeder.frame, feeder.tf)
+            except convert.BadInput:
+                continue
+            if truth.t[0] <= t <= truth.t[-1]:
+                errors.append(np.linalg.norm(pos - truth.point(t, lever)))
+    if not errors:
+        raise EvaluationError("no usable GPS fixes in the recording")
+    return float(np.sqrt(np.mean(np.square(errors))))
+
+
+def run_graph(records: list[tuple[str, Any]], params: FusionParams, mode: str) -> dict[str, Any]:
+    """Feed the recording through the estimator (sliding window); ``mode`` 'batch' adds the LM pass."""
+    if mode not in ("sliding", "batch"):
+        raise ValueError(f"mode must be 'sliding' or 'batch', got {mode!r}")
+    est = MultiCueEstimator(params)
+    feeder = Feeder(est)
+    for topic, msg in records:
+        kind = TOPIC_KINDS.get(topic)
+        if kind is not None:
+            feeder.feed(kind, msg)
+    if not est.nodes:
+        raise EvaluationError(f"no graph node was initialized (counters: {dict(est.counters)})")
+    stamps, poses = est.trajectory()
+    n_factors, batch_s = sum(v for k, v in est.counters.items() if k.startswith("factor_")), 0.0
+    if mode == "batch":
+        poses, n_factors, batch_s = est.batch()
+    ms = np.asarray(est.update_ms)
+    return {"stamps": stamps, "xyz": poses[:, 9:12], "nodes": len(stamps), "factors": int(n_factors),
+            "update_ms_p50": float(np.percentile(ms, 50)), "update_ms_p99": float(np.percentile(ms, 99)),
+            "batch_s": batch_s, "counters": {k: int(v) for k, v in sorted(est.counters.items())}}
+
+
+def run_ekf(records: list[tuple[str, Any]]) -> dict[str, Any]:
+    """The EKF baseline: GPS + wheel odometry twist + IMU roll/pitch; one state per wheel sample."""
+    feeder = Feeder(MultiCueEstimator(FusionParams(cues="wo")))
+    ekf = Ekf()
+    stamps, xyz, ms = [], [], []
+    for topic, msg in records:
+        kind = TOPIC_KINDS.get(topic)
+        start = time.perf_counter()
+        try:
+            if kind in ("tf_static", "datum"):
+                feeder.feed(kind, msg)
+                continue
+            if kind == "gps":
+                t, pos, cov, lever = convert.gps(msg, feeder.frame, feeder.tf)
+                ekf.gps(t, pos, cov, lever)
+            elif kind == "imu":
+                t, up = convert.imu_up(msg, feeder.tf)
+                ekf.imu(t, float(np.arctan2(up[1], up[2])), float(-np.arcsin(np.clip(up[0], -1, 1))),
+                        float(msg.orientation_covariance[0]))
+            elif kind == "wheel_odom":
+                t, x, y, yaw = convert.wheel_odom(msg)
+                tw, cov = msg.twist.twist, np.asarray(msg.twist.covariance)
+                ekf.wheel(t, np.array([x, y]), yaw, float(tw.linear.x), float(tw.angular.z), float(cov[0]),
+                          float(cov[35]))
+                if ekf.position is not None:
+                    stamps.append(t)
+                    xyz.append(ekf.position)
+                    ms.append(1e3 * (time.perf_counter() - start))
+        except convert.BadInput:
+            continue
+    if not stamps:
+        raise EvaluationError("the EKF never initialized (no GPS track?)")
+    return {"stamps": np.array(stamps), "xyz": np.array(xyz), "nodes": len(stamps), "factors": 0,
+            "update_ms_p50": float(np.percentile(ms, 50)), "update_ms_p99": float(np.percentile(ms, 99)),
+            "batch_s": 0.0, "counters": {}}
+
+
+def evaluate(path: str | Path, params: FusionParams, mode: str = "batch", baseline: str | None = None
+             ) -> dict[str, Any]:
+    """The JSON result of ``agrigraph eval localization``."""
+    records = load(path)
+    truth = Truth(records)
+    gps_rmse = raw_gps_rmse(records, truth)
+    if baseline == "ekf":
+        run = run_ekf(records)
+    elif baseline is None:
+        run = run_graph(records, params, mode)
+    else:
+        raise ValueError(f"baseline must be 'ekf', got {baseline!r}")
+    result = {"recording": str(path), "method": baseline or f"graph-{mode}", "cues": params.cues,
+              "nodes": run["nodes"], "factors": run["factors"]}
+    result.update(metrics(run["stamps"], run["xyz"], truth, gps_rmse))
+    result.update({k: run[k] for k in ("update_ms_p50", "update_ms_p99", "batch_s", "counters")})
+    return result

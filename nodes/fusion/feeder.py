@@ -1,0 +1,57 @@
+"""Dispatch contract messages to the estimator; bad messages are counted, never raised."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gtsam
+
+from nodes.fusion import convert
+from nodes.fusion.estimator import MultiCueEstimator
+from nodes.sim.geodesy import LocalFrame
+
+# Contract topic -> input kind.
+TOPIC_KINDS = {
+    "/ugv/gps/fix": "gps", "/ugv/wheel_odom": "wheel_odom", "/ugv/visual_odom": "visual_odom",
+    "/ugv/imu": "imu", "/ugv/lidar/points": "lidar", "/tf_static": "tf_static", "/field/dem": "dem",
+    "/map/datum": "datum",
+}
+
+
+class Feeder:
+    """Owns the static context (extrinsics, datum) and turns messages into estimator samples."""
+
+    def __init__(self, estimator: MultiCueEstimator) -> None:
+        self.est = estimator
+        self.tf: dict[str, gtsam.Pose3] = {}
+        self.frame: LocalFrame | None = None
+
+    def feed(self, kind: str, msg: Any) -> list[int]:
+        """Use one message of input ``kind``; returns the ids of graph nodes it completed."""
+        est = self.est
+        try:
+            if kind == "wheel_odom":
+                return est.add_wheel_odom(*convert.wheel_odom(msg))
+            if kind == "gps":
+                est.add_gps(*convert.gps(msg, self.frame, self.tf))
+            elif kind == "visual_odom":
+                est.add_visual_odom(*convert.visual_odom(msg, self.tf))
+            elif kind == "imu":
+                est.add_imu(*convert.imu_up(msg, self.tf))
+            elif kind == "lidar":
+                est.add_lidar(*convert.lidar(msg, self.tf))
+            elif kind == "tf_static":
+                self.tf.update(convert.extrinsics(msg))
+            elif kind == "dem":
+                est.dem = convert.dem_layer(msg)
+            elif kind == "datum":
+                self.frame = convert.local_frame(msg)
+            else:
+                raise ValueError(f"unknown input kind {kind!r}; kinds are {sorted(set(TOPIC_KINDS.values()))}")
+        except convert.BadInput as exc:
+            est.counters[exc.reason] += 1
+        except (AttributeError, TypeError, IndexError) as exc:
+            est.counters[f"{kind}_malformed"] += 1
+            est.counters["last_error"] = 0  # keeps the key visible in status
+            self.last_error = f"{kind}: {exc}"
+        return []
