@@ -30,7 +30,7 @@ _GRID_M = 1.0  # spacing of the terrain grid used for marching
 _AZ_BINS = 1800  # horizontal azimuth bins sharing one terrain profile (0.2 deg)
 _PROFILE_STEP_M = 1.0
 _BISECTIONS = 12
-_NEWTON = 3
+_NEWTON = 4
 _GROWTH_KNOTS = np.linspace(0.0, 1.0, 6)
 _CALIBRATION_SEEDS = 6
 
@@ -54,12 +54,12 @@ class LidarModel:
     min_range_m: float = 0.4
     max_range_m: float = 100.0
     range_noise_m: float = 0.03
-    plant_range_m: float = 20.0  # plants farther than this are not ray cast (ground and stones are)
+    object_range_m: float = 20.0  # plants and stones farther than this are not ray cast (ground is)
 
     def __post_init__(self) -> None:
         if self.beams < 1 or not (self.elevation_step_deg > 0 and self.azimuth_step_deg > 0):
             raise ValueError(f"LidarModel: need beams >= 1 and positive angular steps: {self}")
-        if not (0 < self.min_range_m < self.max_range_m) or self.range_noise_m < 0 or self.plant_range_m < 0:
+        if not (0 < self.min_range_m < self.max_range_m) or self.range_noise_m < 0 or self.object_range_m < 0:
             raise ValueError(f"LidarModel: need 0 < min_range < max_range, noise >= 0: {self}")
 
     @property
@@ -253,13 +253,12 @@ def cast(world: LidarWorld, map_from_sensor: np.ndarray, model: LidarModel | Non
     t_best = terrain_hits(world, origin, dirs_w, model.max_range_m)
     kind = np.full(len(dirs_s), TERRAIN, dtype=np.uint8)
 
-    r = model.plant_range_m
+    r = model.object_range_m
     plants = world.plant_arrays_in(origin[0] - r, origin[0] + r, origin[1] - r, origin[1] + r)
-    near = np.hypot(plants.x - origin[0], plants.y - origin[1]) <= r
-    plants = plants.select(near)
+    plants = plants.select(np.hypot(plants.x - origin[0], plants.y - origin[1]) <= r)
     a, c = canopy_ellipsoids(plants)
-    m = model.max_range_m
-    stones = world.stones_in(origin[0] - m, origin[0] + m, origin[1] - m, origin[1] + m)
+    stones = world.stones_in(origin[0] - r, origin[0] + r, origin[1] - r, origin[1] + r)
+    stones = stones[np.hypot(stones[:, 0] - origin[0], stones[:, 1] - origin[1]) <= r]
     sx, sy, sr = stones[:, 0], stones[:, 1], stones[:, 2]
     cx = np.concatenate([plants.x, sx])
     cy = np.concatenate([plants.y, sy])
