@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import socket
 import struct
 import threading
 from collections.abc import Callable
@@ -43,7 +44,7 @@ class BusConfig:
 
     namespace: str = keys.DEFAULT_NAMESPACE
     rendezvous: str = DEFAULT_ENDPOINT  # loopback endpoint that the launcher listens on
-    listen: bool = False  # True for the rendezvous holder itself
+    listen: bool | str = False  # True: hold the rendezvous; "auto": hold it if nobody does
     connect: list[str] = field(default_factory=list)  # extra endpoints (routers of other hosts)
     shm_pool_bytes: int = 64 << 20
     extra: dict[str, Any] = field(default_factory=dict)  # raw Zenoh config keys from the graph
@@ -59,7 +60,7 @@ class BusConfig:
 
     def zenoh_config(self) -> zenoh.Config:
         """The Zenoh configuration: peer, no multicast scouting, loopback endpoints only."""
-        if self.listen:
+        if self.listen is True or (self.listen == "auto" and endpoint_free(self.rendezvous)):
             listen, connect = [self.rendezvous], list(self.connect)
         else:
             listen, connect = ["tcp/127.0.0.1:0"], [self.rendezvous, *self.connect]
@@ -72,6 +73,16 @@ class BusConfig:
         }
         _merge(conf, self.extra)
         return zenoh.Config.from_json5(json.dumps(conf))
+
+
+def endpoint_free(endpoint: str) -> bool:
+    """True when nothing listens on a ``tcp/HOST:PORT`` endpoint (so this process may hold it)."""
+    proto, _, address = endpoint.partition("/")
+    host, _, port = address.rpartition(":")
+    if proto != "tcp" or not port.isdigit():
+        return False
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        return sock.connect_ex((host, int(port))) != 0
 
 
 def _merge(base: dict[str, Any], extra: dict[str, Any]) -> None:
@@ -114,6 +125,7 @@ class Publisher:
             self.key, congestion_control=zenoh.CongestionControl.BLOCK if reliable else zenoh.CongestionControl.DROP,
             reliability=zenoh.Reliability.RELIABLE, express=True)
         self._seq = 0
+        self._scratch = bytearray()  # Zenoh copies it (into SHM or its own buffer) on put
         self._msgdef = msgs.typestore.get_msgdef(typename)
 
     def _attachment(self, source_ns: int, token: int) -> bytes:
@@ -124,7 +136,9 @@ class Publisher:
     def publish(self, message: Any, source_ns: int, token: int = 0) -> None:
         """Serialize and send ``message``; large payloads are written into shared memory."""
         size = 4 + self._msgdef.getsize_cdr(0, message, msgs.typestore)
-        data = bytearray(size)
+        if len(self._scratch) != size:  # fixed-size streams (images) reuse one buffer
+            self._scratch = bytearray(size)
+        data = self._scratch
         msgs.serialize_into(memoryview(data), message, self.typename)
         payload = self.bus.shm_payload(data, size) if size >= SHM_THRESHOLD and self.bus.shm_enabled else data
         self._pub.put(payload, attachment=self._attachment(source_ns, token))
@@ -148,14 +162,17 @@ class Subscriber:
         self.bus, self.topic, self.typename = bus, topic, typename
         self.wrong_type = 0
         self._warned: set[str] = set()
+        self._parsed: dict[str, tuple[str, str]] = {}
         self._on_sample = on_sample
         key = pattern or keys.topic_pattern(bus.config.namespace, topic)
         self._sub = bus.session.declare_subscriber(key, self._callback)
 
     def _callback(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
-        parsed = keys.parse_topic_key(self.bus.config.namespace, key)
+        parsed = self._parsed.get(key)
         if parsed is None:
+            parsed = self._parsed[key] = keys.parse_topic_key(self.bus.config.namespace, key) or ("", "")
+        if not parsed[0]:
             return
         topic, typename = parsed
         if self.typename is not None and typename != self.typename:

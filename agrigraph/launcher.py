@@ -130,7 +130,9 @@ class Launcher:
                 return 2
             for child in self.children:
                 self._spawn(child)
-            self._wait_until_up()
+                if child.id == RECORDER_ID:  # record from the first message on
+                    self._wait_until_up([child])
+            self._wait_until_up(self.children)
             if ready is not None:
                 ready.set()
             deadline = None if duration_s is None else time.monotonic() + duration_s
@@ -145,16 +147,16 @@ class Launcher:
         finally:
             self.bus.close()
 
-    def _wait_until_up(self, timeout_s: float = 60.0) -> None:
+    def _wait_until_up(self, children: list[Child], timeout_s: float = 60.0) -> None:
         """Wait until every started process announced itself (so ``duration`` is running time)."""
         from agrigraph import keys
 
         assert self.bus is not None
-        expected = {keys.node_key(self.graph.namespace, c.id) for c in self.children}
+        expected = {keys.node_key(self.graph.namespace, c.id) for c in children}
         end = time.monotonic() + timeout_s
         while time.monotonic() < end and not self._stop.is_set():
             alive = set(self.bus.liveliness(f"{self.graph.namespace}/_node/*", timeout_s=0.5))
-            if expected <= alive or any(c.process.poll() is not None for c in self.children if c.process):
+            if expected <= alive or any(c.process.poll() is not None for c in children if c.process):
                 return
             self._stop.wait(0.1)
         log.warning("not every node announced itself within %.0f s", timeout_s)

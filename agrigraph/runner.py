@@ -121,7 +121,7 @@ class NodeProcess:
         self.stopping = threading.Event()
         self._arrival = 0
         self._token = 0
-        self._published: dict[str, int] = {}
+        self._published: dict[str, tuple[str, int]] = {}
         self.decode_errors = 0
         ns = spec.namespace
         self.publishers = {}
@@ -165,7 +165,8 @@ class NodeProcess:
         pub = self.publishers[port]
         pub.publish(message, self.clock.now_ns(), self._token)
         if self._token:
-            self._published[pub.topic] = self._published.get(pub.topic, 0) + 1
+            _, n = self._published.get(pub.topic, (pub.typename, 0))
+            self._published[pub.topic] = (pub.typename, n + 1)
 
     def status(self) -> dict[str, Any]:
         """Counters (received, published, dropped, wrong_type, decode_errors, ...) and handler times."""

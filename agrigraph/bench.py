@@ -1,0 +1,154 @@
+"""``agrigraph bench bus``: one-way latency through the typed bus vs raw Zenoh bytes, two processes.
+
+One process publishes, the other (an echo process) subscribes. One-way latency is measured
+without clock skew because both processes share CLOCK_MONOTONIC: the sender puts its send
+time in the attachment of the raw samples and the source timestamp of the typed samples is
+read off the wire the same way; the receiver subtracts. Typed = serialize + (SHM) transport +
+deserialize into a message object; raw = ``bytes`` put and ``to_bytes()`` on receipt.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import struct
+import time
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from agrigraph import msgs
+from agrigraph.bus import Bus, BusConfig
+
+SIZES = {"64B": 64, "1MB": 1 << 20, "5MB": 1296 * 966 * 4}
+_STAMP = struct.Struct("<q")
+
+
+def _payload_message(size: int) -> Any:
+    """A ``sensor_msgs/Image`` whose CDR size is about ``size`` bytes (64 B: a tiny mono8 image)."""
+    if size <= 64:
+        return msgs.new("sensor_msgs/msg/Image", height=1, width=8, encoding="mono8", step=8,
+                        data=np.zeros(8, np.uint8))
+    if size == SIZES["5MB"]:
+        return msgs.new("sensor_msgs/msg/Image", height=966, width=1296, encoding="rgba8", step=1296 * 4,
+                        data=np.random.default_rng(0).integers(0, 255, 966 * 1296 * 4, dtype=np.uint8))
+    return msgs.new("sensor_msgs/msg/Image", height=1, width=size, encoding="mono8", step=size,
+                    data=np.zeros(size, np.uint8))
+
+
+def _receiver(endpoint: str, ready: Any, results: Any, counts: dict[str, int]) -> None:
+    bus = Bus(BusConfig(rendezvous=endpoint, namespace="bench"))
+    lat: dict[str, list[int]] = {f"{k}-{m}": [] for k in SIZES for m in ("typed", "raw")}
+
+    def typed(name: str) -> Any:
+        def cb(sample: Any) -> None:
+            msgs.deserialize(sample.data, "sensor_msgs/msg/Image")
+            lat[f"{name}-typed"].append(time.monotonic_ns() - sample.source_ns)
+        return cb
+
+    def raw(name: str) -> Any:
+        def cb(sample: zenoh.Sample) -> None:
+            sample.payload.to_bytes()
+            lat[f"{name}-raw"].append(time.monotonic_ns() - _STAMP.unpack(sample.attachment.to_bytes())[0])
+        return cb
+
+    subs = [bus.subscribe(f"/bench/s{k}", "sensor_msgs/msg/Image", typed(k)) for k in SIZES]
+    subs += [bus.session.declare_subscriber(f"bench_raw/{k}", raw(k)) for k in SIZES]
+    ready.set()
+    total = sum(counts.values()) * 2
+    end = time.monotonic() + 600
+    while sum(map(len, lat.values())) < total and time.monotonic() < end:
+        time.sleep(0.05)
+    results.put(lat)
+    for sub in subs:
+        sub.undeclare() if isinstance(sub, zenoh.Subscriber) else sub.close()
+    bus.close()
+
+
+def run_bus_bench(counts: dict[str, int] | None = None, endpoint: str = "tcp/127.0.0.1:7461",
+                  throughput_s: float = 3.0) -> dict[str, Any]:
+    """Measure and return the ``bench bus`` JSON object."""
+    counts = counts or {"64B": 2000, "1MB": 300, "5MB": 200}
+    ctx = mp.get_context("spawn")
+    ready, results = ctx.Event(), ctx.Queue()
+    bus = Bus(BusConfig(rendezvous=endpoint, listen=True, namespace="bench"))
+    proc = ctx.Process(target=_receiver, args=(endpoint, ready, results, counts), daemon=True)
+    proc.start()
+    ready.wait(60)
+    time.sleep(1.0)
+    try:
+        for name, size in SIZES.items():
+            message = _payload_message(size)
+            raw = msgs.serialize(message)
+            pub = bus.publisher(f"/bench/s{name}", "sensor_msgs/msg/Image")
+            raw_pub = bus.session.declare_publisher(f"bench_raw/{name}", congestion_control=zenoh.CongestionControl.BLOCK,
+                                                    reliability=zenoh.Reliability.RELIABLE, express=True)
+            time.sleep(0.5)
+            gap = 0.002 if size < 1000 else 0.02
+            for _ in range(counts[name]):
+                pub.publish(message, time.monotonic_ns())
+                time.sleep(gap)
+                raw_pub.put(raw, attachment=_STAMP.pack(time.monotonic_ns()))
+                time.sleep(gap)
+        lat = results.get(timeout=600)
+        image_rate = _throughput(bus, throughput_s)
+    finally:
+        proc.join(10)
+        bus.close()
+    out: dict[str, Any] = {}
+    for name in SIZES:
+        typed = np.asarray(lat[f"{name}-typed"][10:], dtype=float) / 1e3
+        raw_l = np.asarray(lat[f"{name}-raw"][10:], dtype=float) / 1e3
+        out[name] = {"typed_p50_us": float(np.median(typed)), "typed_p99_us": float(np.percentile(typed, 99)),
+                     "raw_p50_us": float(np.median(raw_l)), "raw_p99_us": float(np.percentile(raw_l, 99)),
+                     "overhead_ratio": float(np.median(typed) / np.median(raw_l)), "samples": len(typed)}
+    out["5MB"]["image_msgs_per_s"] = image_rate
+    return out
+
+
+def _throughput(bus: Bus, seconds: float) -> float:
+    """5 MB images per second one process can push through a reliable typed publisher to a local subscriber."""
+    ctx = mp.get_context("spawn")
+    done = ctx.Queue()
+    proc = ctx.Process(target=_count_receiver, args=(bus.config.rendezvous, done, seconds), daemon=True)
+    proc.start()
+    started = done.get(timeout=60)
+    assert started == "ready"
+    time.sleep(1.0)
+    message = _payload_message(SIZES["5MB"])
+    pub = bus.publisher("/bench/throughput", "sensor_msgs/msg/Image")
+    time.sleep(0.5)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pub.publish(message, time.monotonic_ns())
+    pub.publish(msgs.new("sensor_msgs/msg/Image", encoding="end"), time.monotonic_ns())
+    received, elapsed = done.get(timeout=120)
+    proc.join(10)
+    return received / elapsed
+
+
+def _count_receiver(endpoint: str, done: Any, seconds: float) -> None:
+    bus = Bus(BusConfig(rendezvous=endpoint, namespace="bench"))
+    state = {"n": 0, "first": 0.0, "last": 0.0}
+
+    def cb(sample: Any) -> None:
+        message = msgs.deserialize(sample.data, "sensor_msgs/msg/Image")
+        now = time.monotonic()
+        if message.encoding == "end":
+            state["end"] = now
+            return
+        if state["n"] == 0:
+            state["first"] = now
+        state["n"] += 1
+        state["last"] = now
+
+    sub = bus.subscribe("/bench/throughput", "sensor_msgs/msg/Image", cb)
+    done.put("ready")
+    deadline = time.monotonic() + seconds + 120
+    while "end" not in state and time.monotonic() < deadline:
+        time.sleep(0.05)
+    done.put((state["n"] - 1, max(state["last"] - state["first"], 1e-9)))
+    sub.close()
+    bus.close()
+
+

@@ -1,0 +1,314 @@
+"""Runtime commands: graph check/show, launch, record, replay, topics, echo, hz, bench bus, demo."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from agrigraph.cli.registry import Commands, print_json
+
+
+def _bus_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--endpoint", help="Zenoh rendezvous endpoint (default: $AGRIGRAPH_ZENOH_ENDPOINT "
+                                           "or tcp/127.0.0.1:7447)")
+    parser.add_argument("--namespace", help="key-expression namespace (default: agrigraph)")
+
+
+def _bus(args: argparse.Namespace) -> Any:
+    from agrigraph.bus import Bus, BusConfig
+
+    overrides: dict[str, Any] = {"listen": "auto"}
+    if args.endpoint:
+        overrides["rendezvous"] = args.endpoint
+    if args.namespace:
+        overrides["namespace"] = args.namespace
+    return Bus(BusConfig.from_env(**overrides))
+
+
+def _stop_on_signals(event: threading.Event) -> None:
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: event.set())
+
+
+# -- graph -----------------------------------------------------------------------------------------
+
+def graph_check(args: argparse.Namespace) -> int:
+    from agrigraph.graph import check_graph
+
+    graph, problems = check_graph(args.file)
+    for problem in problems:
+        print(problem)
+    if problems:
+        print(f"{len(problems)} problem(s) in {args.file}", file=sys.stderr)
+        return 1
+    assert graph is not None
+    print(f"{args.file}: graph {graph.name!r} OK ({len(graph.nodes)} nodes, {len(graph.topics())} topics)")
+    return 0
+
+
+def graph_show(args: argparse.Namespace) -> int:
+    from agrigraph.graph import load_graph
+    from agrigraph.graphviz import to_dot, to_mermaid
+
+    graph = load_graph(args.file)
+    print(to_mermaid(graph) if args.format == "mermaid" else to_dot(graph))
+    return 0
+
+
+# -- launch ----------------------------------------------------------------------------------------
+
+def launch(args: argparse.Namespace) -> int:
+    from agrigraph.graph import GraphError, load_graph
+    from agrigraph.launcher import Launcher, install_signal_handlers
+
+    try:
+        graph = load_graph(args.file)
+    except GraphError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    launcher = Launcher(graph, host=args.host, record=args.record)
+    install_signal_handlers(launcher)
+    return launcher.run(duration_s=args.duration)
+
+
+def _launch_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("file", help="graph YAML")
+    parser.add_argument("--host", help="launch only the nodes placed on this host")
+    parser.add_argument("--record", metavar="OUT.mcap", help="record every topic of the graph")
+    parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of running")
+
+
+# -- record / replay -------------------------------------------------------------------------------
+
+def record(args: argparse.Namespace) -> int:
+    from agrigraph.recorder import Recorder, RecorderSpec
+
+    bus = _bus(args)
+    spec = RecorderSpec(path=args.output, id="recorder-cli", topics={t: None for t in args.topics} or None,
+                        namespace=bus.config.namespace, compression=args.compression)
+    recorder = Recorder(spec, bus=bus)
+    _stop_on_signals(recorder.stopping)
+    print(f"recording {'all topics' if not args.topics else ', '.join(args.topics)} to {args.output}",
+          file=sys.stderr)
+    try:
+        return recorder.run(duration_s=args.duration)
+    finally:
+        recorder.close()
+        print(f"wrote {recorder.writer.message_count} messages to {args.output}", file=sys.stderr)
+
+
+def _record_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("-o", "--output", required=True, metavar="OUT.mcap")
+    parser.add_argument("topics", nargs="*", help="topics to record (default: every topic)")
+    parser.add_argument("--duration", type=float, metavar="S")
+    parser.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd")
+    _bus_args(parser)
+
+
+def replay(args: argparse.Namespace) -> int:
+    from agrigraph.replay import Replayer, ReplayOptions
+
+    remap = {}
+    for item in args.remap or []:
+        src, sep, dst = item.partition(":=")
+        if not sep:
+            print(f"bad --remap {item!r}: expected /from:=/to", file=sys.stderr)
+            return 2
+        remap[src] = dst
+    opts = ReplayOptions(rate=args.rate, start_s=args.start, end_s=args.end, topics=args.topics, loop=args.loop,
+                         remap=remap, lockstep=args.lockstep, clock=not args.no_clock,
+                         wait_nodes=args.wait_nodes.split(",") if args.wait_nodes else [])
+    bus = _bus(args)
+    replayer = Replayer(args.file, bus, opts)
+    _stop_on_signals(replayer.stop)
+    try:
+        count = replayer.run()
+    finally:
+        bus.close()
+    print(f"replayed {count} messages from {args.file}", file=sys.stderr)
+    return 0
+
+
+def _replay_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("file", help="recording (.mcap)")
+    parser.add_argument("--rate", type=float, default=1.0, help="speed factor (ignored with --lockstep)")
+    parser.add_argument("--start", type=float, metavar="S", help="seconds from the start of the recording")
+    parser.add_argument("--end", type=float, metavar="S", help="seconds from the start of the recording")
+    parser.add_argument("--topics", nargs="+", help="replay only these topics")
+    parser.add_argument("--loop", action="store_true")
+    parser.add_argument("--remap", nargs="+", metavar="FROM:=TO")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="deliver each message only after every downstream handler finished the previous one")
+    parser.add_argument("--wait-nodes", metavar="ID,ID", help="with --lockstep: wait until these nodes are up")
+    parser.add_argument("--no-clock", action="store_true", help="do not publish /clock")
+    _bus_args(parser)
+
+
+# -- introspection ---------------------------------------------------------------------------------
+
+def topics(args: argparse.Namespace) -> int:
+    from agrigraph import keys
+
+    bus = _bus(args)
+    try:
+        time.sleep(0.5)
+        ns = bus.config.namespace
+        table: dict[str, dict[str, Any]] = {}
+        for key in bus.liveliness(f"{ns}/_pub/**") + bus.liveliness(f"{ns}/_sub/**"):
+            entry = keys.parse_endpoint_key(ns, key)
+            if entry is None:
+                continue
+            row = table.setdefault(entry["topic"], {"type": entry["type"], "publishers": [], "subscribers": []})
+            row["publishers" if entry["kind"] == "pub" else "subscribers"].append(f"{entry['node']}.{entry['port']}")
+    finally:
+        bus.close()
+    if args.json:
+        print_json(table)
+        return 0
+    for topic, row in sorted(table.items()):
+        print(f"{topic}  [{row['type']}]  pub: {', '.join(row['publishers']) or '-'}  "
+              f"sub: {', '.join(row['subscribers']) or '-'}")
+    return 0
+
+
+def _shorten(value: Any, limit: int) -> Any:
+    if isinstance(value, dict):
+        return {k: _shorten(v, limit) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_shorten(v, limit) for v in value[:limit]] + ([f"... ({len(value)} items)"] if len(value) > limit else [])
+    return value
+
+
+def echo(args: argparse.Namespace) -> int:
+    from agrigraph import msgs
+
+    bus = _bus(args)
+    done = threading.Event()
+    _stop_on_signals(done)
+    count = [0]
+
+    def show(sample: Any) -> None:
+        if done.is_set():
+            return
+        try:
+            message = msgs.deserialize(sample.data, sample.typename)
+        except msgs.MessageError as exc:
+            print(f"# undecodable {sample.typename}: {exc}", flush=True)
+            return
+        text = yaml.safe_dump(_shorten(msgs.to_dict(message), args.array_limit), sort_keys=False)
+        print(f"# {sample.topic} [{sample.typename}]\n{text}---", flush=True)
+        count[0] += 1
+        if args.count and count[0] >= args.count:
+            done.set()
+    sub = bus.subscribe(args.topic, None, show)
+    try:
+        done.wait(args.timeout)
+    finally:
+        sub.close()
+        bus.close()
+    return 0 if count[0] else 1
+
+
+def _echo_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("topic")
+    parser.add_argument("-n", "--count", type=int, default=0, help="exit after N messages")
+    parser.add_argument("--array-limit", type=int, default=8, help="print at most this many array items")
+    parser.add_argument("--timeout", type=float, help="give up after S seconds")
+    _bus_args(parser)
+
+
+def hz(args: argparse.Namespace) -> int:
+    bus = _bus(args)
+    stamps: deque[float] = deque(maxlen=args.window)
+    lock = threading.Lock()
+    done = threading.Event()
+    _stop_on_signals(done)
+
+    def on_sample(_sample: Any) -> None:
+        with lock:
+            stamps.append(time.monotonic())
+    sub = bus.subscribe(args.topic, None, on_sample)
+    end = None if args.duration is None else time.monotonic() + args.duration
+    try:
+        while not done.wait(1.0):
+            with lock:
+                window = list(stamps)
+            if len(window) >= 2:
+                gaps = [b - a for a, b in zip(window, window[1:], strict=False)]
+                rate = (len(window) - 1) / (window[-1] - window[0])
+                print(f"{args.topic}: {rate:.2f} Hz  min {min(gaps) * 1e3:.1f} ms  max {max(gaps) * 1e3:.1f} ms  "
+                      f"window {len(window)}", flush=True)
+            else:
+                print(f"{args.topic}: no messages", flush=True)
+            if end is not None and time.monotonic() >= end:
+                break
+    finally:
+        sub.close()
+        bus.close()
+    return 0
+
+
+def _hz_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("topic")
+    parser.add_argument("--window", type=int, default=100)
+    parser.add_argument("--duration", type=float, metavar="S")
+    _bus_args(parser)
+
+
+# -- bench / demo ----------------------------------------------------------------------------------
+
+def bench_bus(args: argparse.Namespace) -> int:
+    from agrigraph.bench import run_bus_bench
+
+    result = run_bus_bench({"64B": args.small, "1MB": args.large, "5MB": args.large})
+    if not args.json:
+        for size, row in result.items():
+            print(f"{size:>4}: typed p50 {row['typed_p50_us']:.0f} us p99 {row['typed_p99_us']:.0f} us | raw p50 "
+                  f"{row['raw_p50_us']:.0f} us p99 {row['raw_p99_us']:.0f} us | overhead {row['overhead_ratio']:.2f}")
+        print(f"5 MB images: {result['5MB']['image_msgs_per_s']:.0f} msgs/s")
+    print_json(result)
+    return 0
+
+
+def _bench_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="only the JSON line")
+    parser.add_argument("--small", type=int, default=3000, help="samples of the 64 B payload")
+    parser.add_argument("--large", type=int, default=300, help="samples of the 1 MB and 5 MB payloads")
+
+
+def demo(args: argparse.Namespace) -> int:
+    from agrigraph.demo import run_demo
+
+    return run_demo(Path(args.output), duration_s=args.duration)
+
+
+def _demo_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("-o", "--output", default="demo.mcap", help="where to write the recording")
+    parser.add_argument("--duration", type=float, default=10.0, metavar="S")
+
+
+def register(commands: Commands) -> None:
+    """Add the runtime commands."""
+    commands.add("graph check", graph_check, configure=lambda p: p.add_argument("file"),
+                 help="validate a graph file before launch (errors as FILE:LINE: message)")
+    commands.add("graph show", graph_show, configure=lambda p: (
+        p.add_argument("file"), p.add_argument("--format", choices=["mermaid", "dot"], default="mermaid")),
+        help="draw a graph as Mermaid or Graphviz text")
+    commands.add("launch", launch, configure=_launch_args, help="run a graph, one process per node")
+    commands.add("record", record, configure=_record_args, help="record topics into an MCAP file")
+    commands.add("replay", replay, configure=_replay_args, help="replay an MCAP recording with a /clock")
+    commands.add("topics", topics, configure=lambda p: (_bus_args(p), p.add_argument("--json", action="store_true")),
+                 help="list live topics with types, publishers and subscribers")
+    commands.add("echo", echo, configure=_echo_args, help="print decoded messages of a topic")
+    commands.add("hz", hz, configure=_hz_args, help="measure the rate of a topic")
+    commands.add("bench bus", bench_bus, configure=_bench_args,
+                 help="latency/throughput of the typed bus vs raw Zenoh, two processes")
+    commands.add("demo", demo, configure=_demo_args, help="the main job: run the default scenario end to end")
