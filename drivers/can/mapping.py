@@ -133,6 +133,7 @@ class _Checker:
         self.path = path
         self.db = db
         self.protection_names: tuple[str, ...] = ()
+        self.dbc_path: Path | None = None
 
     def fail(self, where: str, problem: str) -> CanConfigError:
         return CanConfigError(f"{self.path}: {where}: {problem}")
@@ -158,7 +159,7 @@ class _Checker:
             return self.db.get_message_by_name(name)
         except (KeyError, TypeError):
             names = sorted(m.name for m in self.db.messages)
-            raise self.fail(where, f"no message {name!r} in the DBC (messages: {names})") from None
+            raise self.fail(where, f"no message {name!r} in {self.dbc_path} (messages: {names})") from None
 
     def signal(self, text: Any, where: str) -> SignalRef:
         if not isinstance(text, str) or text.count(".") != 1:
@@ -339,7 +340,7 @@ def load_mapping(path: str | Path, ports: dict[str, str] | None = None,
     c = _Checker(path)
     c.table(data, "top level", {"dbc", "integrity", "outputs", "inputs"}, {"dbc"})
     dbc_path = Path(dbc_override) if dbc_override else path.parent / str(data["dbc"])
-    c.db = load_dbc(dbc_path)
+    c.db, c.dbc_path = load_dbc(dbc_path), dbc_path
     protections: dict[str, FrameProtection] = {}
     if "integrity" in data:
         integ = c.table(data["integrity"], "integrity", {"algorithm", "counter", "checksum", "messages"},
