@@ -98,7 +98,7 @@ def pinnate_leaf(
     n_links = max(pairs + 1, 4)
     points, tangents = vein_chain(length, n_links, heading, elevation, bend_std, curl, rng)
     s = np.linspace(0.0, 1.0, n_links + 1)
-    half = 0.5 * rachis_width * np.clip(1.2 - s, 0.3, 1.0)
+    half = 0.5 * np.maximum(rachis_width * np.clip(1.2 - s, 0.6, 1.0), 0.0005)  # stays above a pixel
     parts = [Leaf(outline_from_chain(points, tangents, half), points, half)]
     joints = np.linspace(1, n_links, pairs).round().astype(int)
     for k, j in enumerate(joints):
@@ -111,7 +111,7 @@ def pinnate_leaf(
             sub_len = leaflet_length * scale * rng.uniform(0.8, 1.2)
             if order >= 2:
                 parts += _shift(pinnate_leaf(
-                    sub_len, sub_len * 0.4, leaflet_width, base_heading + side_angle, elevation * 0.5,
+                    sub_len, sub_len * 0.45, leaflet_width * 0.6, base_heading + side_angle, elevation * 0.5,
                     bend_std, curl * 0.5, rng, pairs=3, rachis_width=rachis_width * 0.6,
                     leaflet_angle=leaflet_angle, order=order - 1,
                 ), points[j])

@@ -98,7 +98,7 @@ def _leaf(look: SpeciesLook, species: str, length: float, heading: float, growth
 def _galium_shoot(leaf_len: float, heading: float, rng: np.random.Generator) -> list[Leaf]:
     """A Galium shoot: a thin stem chain with a whorl of narrow leaves at each node."""
     nodes = int(rng.integers(2, 4))
-    stem_len = leaf_len * 1.6 * nodes
+    stem_len = leaf_len * 1.1 * nodes
     stem = simple_leaf(stem_len, max(0.0008, leaf_len * 0.1), "linear", heading, 0.3, 0.15, 0.05, rng,
                        n_links=nodes * 2)
     parts = [stem]
@@ -146,13 +146,13 @@ def plant_reflectance(plant: PlantInstance) -> np.ndarray:
     Stressed or shaded plants (low vigour) reflect less NIR and more red (the red-edge weakens).
     """
     look = species_look(plant.species)
-    vigour = np.random.default_rng([int(plant.seed) & 0xFFFFFFFF, 11]).uniform(0.75, 1.1)
+    vigour = np.random.default_rng([int(plant.seed) & 0xFFFFFFFF, 11]).uniform(0.65, 1.15)
     r, g, b, nir = look.reflectance
-    return np.array([r * (2.0 - vigour), g * (0.8 + 0.2 * vigour), b, nir * vigour])
+    return np.array([r * (1.0 + 1.5 * (1.0 - vigour)), g * (0.8 + 0.2 * vigour), b, nir * vigour])
 
 
 def plant_radius(plant: PlantInstance) -> float:
     """An upper bound of the plant's horizontal extent from its stem [m] (for culling)."""
     look = species_look(plant.species)
     length = look.leaf_length[0] + (look.leaf_length[1] - look.leaf_length[0]) * float(plant.growth)
-    return 1.4 * length * (5.0 if plant.species == "galium" else 1.0)
+    return 1.4 * length * (4.0 if plant.species == "galium" else 1.0)

@@ -59,9 +59,9 @@ class CameraResponse:
     Defaults are calibrated to the JAI AD-130 images of CWFID (docs/sim-render.md).
     """
 
-    gain: tuple[float, float, float, float] = (190.0, 200.0, 200.0, 230.0)
-    offset: tuple[float, float, float, float] = (32.0, 18.0, 10.0, 10.0)
-    noise_std: float = 2.0  # DN, read + shot noise
+    gain: tuple[float, float, float, float] = (313.0, 300.0, 250.0, 339.0)
+    offset: tuple[float, float, float, float] = (32.0, 20.0, 10.0, 20.4)
+    noise_std: float = 9.0  # DN before the optical blur (about 3.4 DN after it): read, shot noise, grain
     vignetting: float = 0.25  # relative falloff in the image corners
     blur: bool = True  # slight optical blur (3-tap binomial)
 
@@ -343,6 +343,8 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     shadow = _soft_shadow(painted.labels, painted.height, proj, light, gx.shape)
     lit = lit * (1.0 - light.shadow_strength * np.clip(shadow, 0.0, 1.0)) * light.intensity
     lit = lit * _vignette(rows[:, None], cols[None, :], shape, response.vignetting)
+    # crevices and shadows are lit by skylight and light scattered by the canopy: redder bands lose more
+    lit_band = [lit ** np.float32(g) for g in (1.25, 1.1, 1.0, 0.85)]
     vig_veg = _vignette(painted.pix // shape[1], painted.pix % shape[1], shape, response.vignetting)
     veg_irr = painted.shade * vig_veg * light.intensity
     table = np.stack([plant_reflectance(p) for p in visible]) if visible else np.zeros((0, 4))
@@ -350,20 +352,19 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     out = np.empty((4, *shape), np.uint8)
     for ch in range(4):
         gain, offset = response.gain[ch], response.offset[ch]
-        img = _upsample((offset + gain * refl[..., ch] * lit).astype(np.float32), shape)
+        img = _upsample((offset + gain * refl[..., ch] * lit_band[ch]).astype(np.float32), shape)
         img.ravel()[painted.pix] = offset + gain * table[painted.owner, ch] * veg_irr
-        if response.blur:
-            _blur(img)
         if response.noise_std > 0:
             # sum of two uniform bytes: triangular, near-Gaussian noise with std 104.5 before scaling
             raw = np.frombuffer(rng.bytes(2 * img.size), np.uint8).reshape(2, *shape)
             noise = raw[0].astype(np.float32)
             noise += raw[1]
-            noise -= np.float32(255.0 - 104.5 * 0.5 / response.noise_std)  # + 0.5 rounds to nearest
+            noise -= np.float32(255.0)
             noise *= np.float32(response.noise_std / 104.5)
             img += noise
-        else:
-            img += np.float32(0.5)
+        if response.blur:  # after the noise: sensor grain is a little correlated, as in the JAI images
+            _blur(img)
+        img += np.float32(0.5)  # round to nearest
         np.clip(img, 0, 255, out=img)
         out[ch] = img
     return out, painted.labels, painted.height

@@ -22,9 +22,9 @@ class SoilLook:
     light: tuple[float, float, float, float] = (0.27, 0.23, 0.18, 0.28)  # silty / dry crust texture
     moisture: float = 0.35  # mean wetness in [0, 1]; wet soil is darker, NIR drops less than visible
     clod_scale_m: float = 0.035  # size of clods
-    clod_relief: float = 1.2  # slope gain of the clod relief (stronger = harsher shading)
+    clod_relief: float = 1.5  # slope gain of the clod relief (stronger = harsher shading)
     stone_fraction: float = 0.015  # share of the ground covered by pebbles
-    stone: tuple[float, float, float, float] = (0.42, 0.38, 0.36, 0.36)
+    stone: tuple[float, float, float, float] = (0.55, 0.5, 0.5, 0.45)
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.moisture <= 1.0:
@@ -45,7 +45,7 @@ def soil_reflectance(x: np.ndarray, y: np.ndarray, *, seed: int, look: SoilLook)
     wet = np.clip(look.moisture + 0.6 * fractal_noise(x, y, seed=seed + 1, scale=0.6, octaves=2), 0.0, 1.0)
     refl = refl * (1.0 - wet[..., None] * np.array([0.45, 0.45, 0.45, 0.3]))
     if look.stone_fraction > 0.0:
-        pebble = fractal_noise(x, y, seed=seed + 2, scale=0.012, octaves=2)
+        pebble = fractal_noise(x, y, seed=seed + 2, scale=0.006, octaves=2)
         threshold = np.quantile(pebble, 1.0 - look.stone_fraction) if pebble.size > 64 else 0.45
         stones = np.clip((pebble - threshold) * 25.0, 0.0, 1.0)[..., None]
         refl = refl * (1.0 - stones) + np.asarray(look.stone) * stones
@@ -70,5 +70,5 @@ def clod_shading(x: np.ndarray, y: np.ndarray, *, seed: int, look: SoilLook, sun
     sun = np.array([np.cos(sun_elevation) * np.cos(sun_azimuth), np.cos(sun_elevation) * np.sin(sun_azimuth),
                     np.sin(sun_elevation)])
     lambert = (-gx * sun[0] - gy * sun[1] + sun[2]) / np.sqrt(gx**2 + gy**2 + 1.0)
-    crevice = 0.55 + 0.45 * ridged  # deep cracks between clods get little sky light
+    crevice = 0.35 + 0.65 * ridged  # deep cracks between clods get little sky light
     return np.clip(lambert / max(sun[2], 1e-3), 0.0, 1.6) * crevice
