@@ -33,6 +33,7 @@ from nodes.sim.plants import plant_radius
 from nodes.sim.render import render_ortho
 
 _PLANT_PAD_M = 0.5  # plants this far outside the patch can still reach into it
+_OCCLUDER_LEAD_M = 0.4  # strip rendered behind a UGV patch: its plants may occlude the patch
 _UAV, _UGV = 1, 2
 
 
@@ -167,7 +168,7 @@ def ugv_cloud(field: Field, rect: tuple[float, float, float, float], *, spacing_
                          "noise and deformation >= 0")
     xmin, xmax, ymin, ymax = rect
     # Render a strip behind the patch too: plants there occlude the patch's first pixels.
-    lead = min(view_distance_m, 0.5)
+    lead = min(view_distance_m, _OCCLUDER_LEAD_M)
     gx, gy, rgb, labels, canopy = _ortho_surface(field, (xmin - lead, xmax, ymin, ymax), spacing_m)
     surface = field.height(gx, gy) + canopy
     keep = visible_from_behind(surface, spacing_m, camera_height_m, view_distance_m) & (gx >= xmin)
