@@ -12,6 +12,7 @@ COMMAND_MODULES = (
     "agrigraph.cli.core",
     "nodes.segmentation.cli",
     "nodes.fusion.cli",
+    "nodes.sim.synth_cli",
 )
 
 

@@ -324,8 +324,8 @@ def _blur(img: np.ndarray) -> None:
 
 
 def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: int, light: Light, soil: SoilLook,
-            response: CameraResponse, noise_seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Digital numbers (4, H, W) uint8 in R, G, B, NIR, labels and canopy height of a projected scene.
+            response: CameraResponse, noise_seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Digital numbers (RGB HxWx3, NIR HxW, uint8), labels and canopy height of a projected scene.
 
     DN = offset + gain · vignetting · irradiance · reflectance, then blur and sensor noise.
     """
@@ -349,25 +349,27 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     veg_irr = painted.shade * vig_veg * light.intensity
     table = np.stack([plant_reflectance(p) for p in visible]) if visible else np.zeros((0, 4))
     rng = np.random.default_rng([int(noise_seed) & 0xFFFFFFFF, 17])
-    out = np.empty((4, *shape), np.uint8)
+    rgb = np.empty((*shape, 3), np.uint8)
+    nir = np.empty(shape, np.uint8)
     for ch in range(4):
         gain, offset = response.gain[ch], response.offset[ch]
         img = _upsample((offset + gain * refl[..., ch] * lit_band[ch]).astype(np.float32), shape)
         img.ravel()[painted.pix] = offset + gain * table[painted.owner, ch] * veg_irr
         if response.noise_std > 0:
-            # sum of two uniform bytes: triangular, near-Gaussian noise with std 104.5 before scaling
-            raw = np.frombuffer(rng.bytes(2 * img.size), np.uint8).reshape(2, *shape)
-            noise = raw[0].astype(np.float32)
-            noise += raw[1]
-            noise -= np.float32(255.0)
-            noise *= np.float32(response.noise_std / 104.5)
+            # uniform bytes (std 73.9): after the 3x3 blur the grain is close to Gaussian
+            noise = np.frombuffer(rng.bytes(img.size), np.uint8).reshape(shape).astype(np.float32)
+            noise -= np.float32(127.5)
+            noise *= np.float32(response.noise_std / 73.9)
             img += noise
         if response.blur:  # after the noise: sensor grain is a little correlated, as in the JAI images
             _blur(img)
         img += np.float32(0.5)  # round to nearest
         np.clip(img, 0, 255, out=img)
-        out[ch] = img
-    return out, painted.labels, painted.height
+        if ch < 3:
+            rgb[..., ch] = img
+        else:
+            nir[...] = img
+    return rgb, nir, painted.labels, painted.height
 
 
 def render_camera(
@@ -391,9 +393,10 @@ def render_camera(
     blur). Same inputs give identical bytes (``noise_seed`` seeds the sensor noise).
     """
     proj = _Camera(tuple(pose), intrinsics or CameraIntrinsics(), ground_z)
-    dn, labels, height = _render(plants, proj, soil_seed=soil_seed, light=light or Light(), soil=soil or SoilLook(),
-                                 response=response or CameraResponse(), noise_seed=noise_seed)
-    return RenderedImage(np.ascontiguousarray(np.moveaxis(dn[:3], 0, -1)), dn[3], labels, height)
+    rgb, nir, labels, height = _render(plants, proj, soil_seed=soil_seed, light=light or Light(),
+                                       soil=soil or SoilLook(), response=response or CameraResponse(),
+                                       noise_seed=noise_seed)
+    return RenderedImage(rgb, nir, labels, height)
 
 
 def render_ortho(
@@ -413,6 +416,5 @@ def render_ortho(
     No sensor noise, vignetting or blur (it is a map, not a photo).
     """
     proj = _Ortho(tuple(rect), resolution_m)
-    dn, labels, height = _render(plants, proj, soil_seed=soil_seed, light=light or Light(), soil=soil or SoilLook(),
-                                 response=CameraResponse(noise_std=0.0, vignetting=0.0, blur=False), noise_seed=0)
-    return np.ascontiguousarray(np.moveaxis(dn[:3], 0, -1)), dn[3], labels, height
+    return _render(plants, proj, soil_seed=soil_seed, light=light or Light(), soil=soil or SoilLook(),
+                   response=CameraResponse(noise_std=0.0, vignetting=0.0, blur=False), noise_seed=0)

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtri
 
 from nodes.sim.noise import fractal_noise
 
@@ -39,14 +40,15 @@ def soil_reflectance(x: np.ndarray, y: np.ndarray, *, seed: int, look: SoilLook)
     Two textures blended by noise, darkened by a noise moisture field (water absorbs more in
     the visible than in NIR), with pebbles where a high-frequency noise exceeds a threshold.
     """
-    blend = 0.5 + 0.5 * fractal_noise(x, y, seed=seed, scale=0.25, octaves=3) * 1.8
+    blend = 0.5 + 0.5 * fractal_noise(x, y, seed=seed, scale=0.25, octaves=2) * 1.8
     blend = np.clip(blend, 0.0, 1.0)[..., None]
     refl = np.asarray(look.dark) * (1.0 - blend) + np.asarray(look.light) * blend
-    wet = np.clip(look.moisture + 0.6 * fractal_noise(x, y, seed=seed + 1, scale=0.6, octaves=2), 0.0, 1.0)
+    wet = np.clip(look.moisture + 0.6 * fractal_noise(x, y, seed=seed + 1, scale=0.6, octaves=1), 0.0, 1.0)
     refl = refl * (1.0 - wet[..., None] * np.array([0.45, 0.45, 0.45, 0.3]))
     if look.stone_fraction > 0.0:
-        pebble = fractal_noise(x, y, seed=seed + 2, scale=0.006, octaves=2)
-        threshold = np.quantile(pebble, 1.0 - look.stone_fraction) if pebble.size > 64 else 0.45
+        pebble = fractal_noise(x, y, seed=seed + 2, scale=0.006, octaves=1)
+        # one Perlin octave is close to normal with std 0.305: a fixed, world-consistent threshold
+        threshold = 0.305 * float(ndtri(1.0 - look.stone_fraction))
         stones = np.clip((pebble - threshold) * 25.0, 0.0, 1.0)[..., None]
         refl = refl * (1.0 - stones) + np.asarray(look.stone) * stones
     return refl
