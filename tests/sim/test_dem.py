@@ -59,3 +59,26 @@ def test_bad_params() -> None:
         DemParams(resolution_m=0.0)
     with pytest.raises(ValueError, match="noise_m"):
         DemParams(noise_m=-1.0)
+
+
+def test_world_node_publishes_dem_and_datum_at_start_and_periodically() -> None:
+    from agrigraph import ParamError
+    from agrigraph.testing import NodeHarness
+    from nodes.sim.world_node import WorldNode
+
+    params = {"field": {"seed": 11, "size_m": [120.0, 80.0], "relief_m": 3.0}, "period_s": 2.0}
+    h = NodeHarness(WorldNode, params=params)
+    assert len(h.outputs["dem"]) == 1 and len(h.outputs["datum"]) == 1  # at start
+    h.advance(5.0)
+    assert len(h.outputs["dem"]) == 3 and len(h.outputs["datum"]) == 3
+    stamps = [msgs.stamp_ns(m.header.stamp) for m in h.outputs["dem"]]
+    assert stamps == [1_000_000_000, 3_000_000_000, 5_000_000_000]
+    dem = from_message(h.outputs["dem"][-1])
+    np.testing.assert_array_equal(dem.layers[ELEVATION], FIELD.dem().layers[ELEVATION])
+    fix = h.outputs["datum"][0]
+    assert (fix.latitude, fix.longitude, fix.altitude) == (50.77, 7.07, 110.0)
+    assert fix.header.frame_id == "map"
+    with pytest.raises(ParamError, match="crop=.banana"):
+        NodeHarness(WorldNode, params={"field": {"crop": "banana"}})
+    with pytest.raises(ParamError, match="period_s"):
+        NodeHarness(WorldNode, params={"period_s": 0.0})

@@ -1,0 +1,59 @@
+"""The field-world node: publishes the coarse DEM (``/field/dem``) and the map datum (``/map/datum``).
+
+Both are sent once at start and then every ``period_s`` seconds, so late subscribers get them
+(latched-like). The library work is ``nodes.sim.field`` / ``nodes.sim.gridmap``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from agrigraph import Node, Output, Timer, msgs
+from nodes.sim.field import Field, FieldConfig
+from nodes.sim.gridmap import to_message
+
+NAVSATFIX = "sensor_msgs/msg/NavSatFix"
+
+
+@dataclass
+class WorldParams:
+    """World node parameters: the field and the republish period."""
+
+    field: FieldConfig = field(default_factory=FieldConfig)
+    period_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not self.period_s > 0:
+            raise ValueError(f"period_s must be > 0, got {self.period_s!r}")
+
+
+def datum_message(world: Field, stamp_ns: int) -> Any:
+    """NavSatFix of the map-frame origin (covariance unknown: the datum is a definition)."""
+    d = world.datum
+    status = msgs.new("sensor_msgs/msg/NavSatStatus", status=0, service=1)
+    return msgs.new(NAVSATFIX, header=msgs.header(stamp_ns, "map"), status=status, latitude=d.lat,
+                    longitude=d.lon, altitude=d.alt, position_covariance_type=0)
+
+
+class WorldNode(Node):
+    """Publishes the field's DEM and datum at start and periodically."""
+
+    Params = WorldParams
+    dem = Output("grid_map_msgs/msg/GridMap", doc="coarse DEM, layer 'elevation' (grid_map convention)")
+    datum = Output(NAVSATFIX, doc="WGS84 origin of the map frame (ENU)")
+    republish = Timer(period_param="period_s")
+
+    def setup(self) -> None:
+        self.world = Field(self.params.field)
+        self._dem_msg = to_message(self.world.dem(), 0)
+        self._send()
+
+    def _send(self) -> None:
+        now = self.clock.now_ns()
+        self.dem.publish(dataclasses.replace(self._dem_msg, header=msgs.header(now, "map")))
+        self.datum.publish(datum_message(self.world, now))
+
+    def on_republish(self) -> None:
+        self._send()
