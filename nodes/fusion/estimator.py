@@ -24,6 +24,8 @@ from nodes.fusion.stream import Stream
 from nodes.fusion.timeseries import DistanceTrigger
 from nodes.sim.gridmap import GridMapLayer
 
+MAX_ABS = 1e6   # metres: anything larger is not on a field
+
 
 def X(k: int) -> int:
     """gtsam key of node ``k``."""
@@ -114,10 +116,24 @@ class MultiCueEstimator:
         self.counters[f"{stream}_received"] += 1
         return True
 
+    def _plausible(self, stream: str, *arrays: np.ndarray) -> bool:
+        """Finite and inside a field-sized world (|value| < MAX_ABS); counts the refusal."""
+        for a in arrays:
+            a = np.asarray(a, dtype=float)
+            if not np.all(np.isfinite(a)):
+                self.counters[f"{stream}_nonfinite"] += 1
+                return False
+            if np.any(np.abs(a) > MAX_ABS):
+                self.counters[f"{stream}_out_of_range"] += 1
+                return False
+        return True
+
     def add_gps(self, t: float, position: np.ndarray, covariance: np.ndarray, lever_arm: np.ndarray) -> None:
         """A GPS antenna position in the map frame [m] with its 3x3 covariance [m²]."""
         cov = np.asarray(covariance, dtype=float).reshape(3, 3)
-        if np.all(np.isfinite(cov)) and not np.all(np.linalg.eigvalsh(0.5 * (cov + cov.T)) > 0):
+        if not self._plausible("gps", position, cov, lever_arm):
+            return
+        if not np.all(np.linalg.eigvalsh(0.5 * (cov + cov.T)) > 0):
             self.counters["gps_bad_covariance"] += 1
             return
         self._push("gps", t, np.concatenate([np.asarray(position, float), cov.ravel(), np.asarray(lever_arm, float)]))
@@ -126,7 +142,9 @@ class MultiCueEstimator:
     def add_visual_odom(self, t: float, position: np.ndarray, quat: np.ndarray) -> None:
         """VO pose of base_link in the VO frame (position, quaternion x, y, z, w)."""
         q = np.asarray(quat, dtype=float)
-        if np.all(np.isfinite(q)) and not 0.5 < np.linalg.norm(q) < 1.5:
+        if not self._plausible("vo", position, q):
+            return
+        if not 0.5 < np.linalg.norm(q) < 1.5:
             self.counters["vo_bad_quaternion"] += 1
             return
         self._push("vo", t, np.concatenate([np.asarray(position, float), q / np.linalg.norm(q)]))
@@ -135,7 +153,9 @@ class MultiCueEstimator:
     def add_imu(self, t: float, up_body: np.ndarray) -> None:
         """The 'up' direction measured by the IMU, in base_link."""
         up = np.asarray(up_body, dtype=float)
-        if np.all(np.isfinite(up)) and not 0.5 < np.linalg.norm(up) < 1.5:
+        if not self._plausible("imu", up):
+            return
+        if not 0.5 < np.linalg.norm(up) < 1.5:
             self.counters["imu_bad_orientation"] += 1
             return
         self._push("imu", t, up / np.linalg.norm(up))
@@ -153,6 +173,13 @@ class MultiCueEstimator:
     def add_wheel_odom(self, t: float, x: float, y: float, yaw: float) -> list[int]:
         """Wheel-odometry pose (odom frame); returns the ids of the nodes added to the graph."""
         wo = np.array([x, y, yaw], dtype=float)
+        if not self._plausible("wo", wo):
+            return []
+        last_t = self.streams["wo"].last_t
+        if self._last_wo is not None and t > last_t and (
+                np.hypot(*(wo[:2] - self._last_wo[:2])) > self.p.max_speed_m_s * (t - last_t) + 0.05):
+            self.counters["wo_jump"] += 1
+            return []
         if not self._push("wo", t, wo):
             return []
         if self._last_wo is not None:
@@ -244,7 +271,7 @@ class MultiCueEstimator:
             return self._update(ready, graph, values, stamps, start)
         start = time.perf_counter()
         prev = self.nodes[-1]
-        guess = self._pose(prev.k).compose(self._wo_delta(prev, nd))
+        guess = self.pose(prev.k).compose(self._wo_delta(prev, nd))
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         self._node_factors(nd, prev, {nd.k: guess}, graph)
         values.insert(X(nd.k), guess)
@@ -266,7 +293,8 @@ class MultiCueEstimator:
             raise FloatingPointError("the smoother estimate became non-finite")
         return [n.k for n in new]
 
-    def _pose(self, k: int) -> gtsam.Pose3:
+    def pose(self, k: int) -> gtsam.Pose3:
+        """Latest estimate of node ``k``."""
         row = self.poses[k]
         return gtsam.Pose3(gtsam.Rot3(row[:9].reshape(3, 3)), row[9:])
 
@@ -278,7 +306,7 @@ class MultiCueEstimator:
                            np.array([c * dxy[0] + s * dxy[1], -s * dxy[0] + c * dxy[1], 0.0]))
 
     def _guess_or_estimate(self, k: int, guesses: dict[int, gtsam.Pose3]) -> gtsam.Pose3:
-        return guesses[k] if k in guesses else self._pose(k)
+        return guesses[k] if k in guesses else self.pose(k)
 
     def _add_factor(self, graph: gtsam.NonlinearFactorGraph, factor: gtsam.NonlinearFactor, cue: str) -> None:
         graph.add(factor)
@@ -363,7 +391,7 @@ class MultiCueEstimator:
         for j, d in row_neighbours(self.poses[first:last, 9:11], ids, xy, nd.k, self.p.mrf_radius_m,
                                    self.p.mrf_min_gap_nodes, self.p.mrf_rows):
             if not lin.exists(X(j)):
-                lin.insert(X(j), self._pose(j))
+                lin.insert(X(j), self.pose(j))
             self._add_factor(graph, F.mrf_factor(X(j), X(nd.k), lin, self.p.mrf_sigma_m, d), "mrf")
             self.linear_specs.append(("mrf", j, nd.k, d))
 
@@ -377,7 +405,7 @@ class MultiCueEstimator:
         """Stamp and estimate of the newest node."""
         if not self.nodes:
             return None
-        return self.nodes[-1].t, self._pose(self.nodes[-1].k)
+        return self.nodes[-1].t, self.pose(self.nodes[-1].k)
 
     def latest_covariance(self) -> np.ndarray:
         """6x6 marginal covariance of the newest node (gtsam tangent order)."""
@@ -413,7 +441,7 @@ class MultiCueEstimator:
         """
         values = gtsam.Values()
         for n in self.nodes:
-            values.insert(X(n.k), self._pose(n.k))
+            values.insert(X(n.k), self.pose(n.k))
         start = time.perf_counter()
         n_factors = 0
         for _ in range(self.p.batch_passes):

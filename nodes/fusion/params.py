@@ -5,6 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 ALL_CUES = ("gps", "wo", "vo", "imu", "amm", "dem", "mrf", "lidar")
+POSITIVE = (
+    "node_spacing_m", "window_s", "latency_s", "max_gap_s", "max_speed_m_s", "wo_sigma_xy", "wo_sigma_yaw",
+    "vo_sigma_rot", "vo_sigma_xy", "vo_sigma_z", "amm_sigma_lateral_m", "amm_sigma_z_m", "amm_sigma_tilt_rad",
+    "gps_kernel_k", "imu_sigma_rad", "dem_sigma_m", "mrf_sigma_m", "mrf_radius_m", "lidar_voxel_m",
+    "lidar_max_corr_m", "init_distance_m",
+)
 
 
 def parse_cues(text: str) -> frozenset[str]:
@@ -27,6 +33,7 @@ class FusionParams:
     window_s: float = 400.0              # fixed lag: keeps the previous row's MRF neighbours inside
     latency_s: float = 0.5               # wait this long (wheel-odometry time) for the other sensors
     max_gap_s: float = 1.0               # longest gap between two samples that are interpolated
+    max_speed_m_s: float = 5.0           # a wheel-odometry step faster than this is a jump (refused)
     wo_sigma_xy: float = 0.02
     wo_sigma_yaw: float = 0.01
     vo_sigma_rot: float = 0.01
@@ -55,10 +62,7 @@ class FusionParams:
 
     def __post_init__(self) -> None:
         parse_cues(self.cues)
-        for name in ("node_spacing_m", "window_s", "latency_s", "max_gap_s", "wo_sigma_xy", "wo_sigma_yaw",
-                     "vo_sigma_rot", "vo_sigma_xy", "vo_sigma_z", "amm_sigma_lateral_m", "amm_sigma_z_m",
-                     "amm_sigma_tilt_rad", "gps_kernel_k", "imu_sigma_rad", "dem_sigma_m", "mrf_sigma_m",
-                     "mrf_radius_m", "lidar_voxel_m", "lidar_max_corr_m", "init_distance_m"):
+        for name in POSITIVE:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and value > 0 and value < float("inf")):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")

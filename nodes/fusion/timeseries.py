@@ -16,6 +16,8 @@ def bracket(times: np.ndarray, t: float, max_gap_s: float) -> tuple[int, float] 
     if n == 0 or t < times[0] or t > times[-1]:
         return None
     i = int(np.searchsorted(times, t, side="right")) - 1
+    if times[i] == t:
+        return i, 0.0
     if i >= n - 1:
         return (n - 2, 1.0) if n >= 2 else (0, 0.0)
     gap = times[i + 1] - times[i]
@@ -65,6 +67,6 @@ class DistanceTrigger:
         self._since += float(np.hypot(*(xy - self._last_xy)))
         self._last_xy = xy
         if self._since >= self.spacing_m:
-            self._since = 0.0
+            self._since %= self.spacing_m   # keep the overshoot: nodes stay on the 0.3 m grid of travel
             return True
         return False

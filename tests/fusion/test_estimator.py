@@ -1,0 +1,183 @@
+"""Node triggering, interpolation, MRF neighbours, the estimator on a synthetic run, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from nodes.fusion.estimator import MultiCueEstimator, align_2d
+from nodes.fusion.mrf import row_neighbours
+from nodes.fusion.params import FusionParams, parse_cues
+from nodes.fusion.stream import Stream
+from nodes.fusion.timeseries import DistanceTrigger, bracket
+from tests.fusion.synthetic import Run, make_run
+
+
+def test_distance_trigger_every_spacing() -> None:
+    trig = DistanceTrigger(0.3)
+    xs = np.arange(0.0, 3.0001, 0.01)
+    fired = [x for x in xs if trig.update(np.array([x, 0.0]))]
+    assert fired[0] == 0.0
+    np.testing.assert_allclose(np.diff(fired), 0.3, atol=0.011)
+    assert len(fired) == 11
+    with pytest.raises(ValueError, match="spacing"):
+        DistanceTrigger(0.0)
+
+
+def test_bracket_and_stream_interpolation() -> None:
+    times = np.array([0.0, 1.0, 2.0, 5.0])
+    assert bracket(times, 0.25, 1.5) == (0, 0.25)
+    assert bracket(times, 2.0, 1.5) == (2, 0.0)
+    assert bracket(times, 3.0, 1.5) is None          # gap 2..5 too long
+    assert bracket(times, -0.1, 1.5) is None
+    s = Stream("gps")
+    for t, v in [(0.0, [0.0, 0.0]), (1.0, [2.0, 4.0])]:
+        assert s.push(t, np.array(v)) is None
+    np.testing.assert_allclose(s.at(0.25, 2.0, lambda a, b, w: (1 - w) * a + w * b), [0.5, 1.0])
+    assert s.push(1.0, np.array([1.0, 1.0])) == "stamp_duplicate"
+    assert s.push(0.5, np.array([1.0, 1.0])) == "stamp_backwards"
+    assert s.push(2.0, np.array([np.nan, 1.0])) == "nonfinite"
+    assert s.push(float("inf"), np.array([1.0, 1.0])) == "bad_stamp"
+    assert len(s) == 2
+
+
+def test_row_neighbours_nearest_of_each_other_pass() -> None:
+    # three passes along x, 0.5 m apart; node 100 is on the third pass at x = 2.0
+    xy, ids = [], []
+    for p in range(3):
+        for i in range(30):
+            ids.append(p * 40 + i)
+            xy.append([0.1 * i, 0.5 * p])
+    xy, ids = np.array(xy), np.array(ids)
+    found = row_neighbours(xy[ids < 100], ids[ids < 100], np.array([2.02, 1.0]), 100, 1.5, 10, 2)
+    assert [j for j, _ in found] == [60, 20]         # nearest of pass 2 first, then of pass 1
+    assert found[0][1] == pytest.approx(np.hypot(0.02, 0.5))
+    assert row_neighbours(xy, ids, np.array([2.0, 1.0]), 100, 0.3, 10, 2) == []
+    assert len(row_neighbours(xy[ids < 100], ids[ids < 100], np.array([2.0, 1.0]), 100, 1.5, 10, 1)) == 1
+
+
+def test_align_2d_recovers_rotation() -> None:
+    rng = np.random.default_rng(1)
+    src = rng.normal(size=(20, 2))
+    c, s = np.cos(0.7), np.sin(0.7)
+    dst = src @ np.array([[c, -s], [s, c]]).T + [3.0, -1.0]
+    yaw, t = align_2d(src, dst)
+    assert yaw == pytest.approx(0.7)
+    np.testing.assert_allclose(t, [3.0, -1.0], atol=1e-12)
+
+
+def test_params_validation() -> None:
+    with pytest.raises(ValueError, match="unknown cue"):
+        parse_cues("gps,wo,sonar")
+    with pytest.raises(ValueError, match="'wo' is required"):
+        parse_cues("gps,imu")
+    with pytest.raises(ValueError, match="node_spacing_m"):
+        FusionParams(node_spacing_m=-1.0)
+    with pytest.raises(ValueError, match="gps_kernel"):
+        FusionParams(gps_kernel="tukey")
+
+
+@pytest.fixture(scope="module")
+def run() -> Run:
+    return make_run(rows=3, length=12.0, spacing=1.0, gps_sigma=0.1, seed=3)
+
+
+def feed(est: MultiCueEstimator, run: Run, cov_scale: float = 1.0) -> None:
+    est.dem = run.dem.layer("elevation")
+    gi = 0
+    for i, t in enumerate(run.t):
+        while gi < len(run.gps_t) and run.gps_t[gi] <= t:
+            est.add_gps(run.gps_t[gi], run.gps[gi], np.eye(3) * run.gps_sigma**2 * cov_scale, run.lever)
+            gi += 1
+        est.add_imu(t, run.gt_up[i])
+        est.add_wheel_odom(t, *run.wo[i])
+
+
+def rmse(run: Run, stamps: np.ndarray, xyz: np.ndarray) -> float:
+    gt = np.column_stack([np.interp(stamps, run.t, run.gt_xyz[:, i]) for i in range(3)])
+    return float(np.sqrt(np.mean(np.sum((xyz - gt) ** 2, axis=1))))
+
+
+def test_multi_cue_graph_beats_raw_gps(run: Run) -> None:
+    est = MultiCueEstimator(FusionParams(cues="gps,wo,imu,amm,dem,mrf"))
+    feed(est, run)
+    stamps, poses = est.trajectory()
+    travelled = np.sum(np.hypot(*np.diff(run.gt_xyz[:, :2], axis=0).T))
+    assert len(stamps) == pytest.approx(travelled / 0.3, rel=0.05)
+    wo_xy = np.column_stack([np.interp(stamps, run.t, run.wo[:, i]) for i in range(2)])
+    steps = np.hypot(*np.diff(wo_xy, axis=0).T)
+    assert np.all(np.abs(steps - 0.3) < 0.03)   # one node per 0.3 m of wheel travel
+    gps_rmse = np.sqrt(3) * run.gps_sigma
+    sliding = rmse(run, stamps, poses[:, 9:])
+    batch_poses, n_factors, _ = est.batch()
+    batch = rmse(run, stamps, batch_poses[:, 9:])
+    assert sliding < 0.5 * gps_rmse
+    assert batch < 0.5 * gps_rmse
+    assert est.counters["factor_mrf"] > len(stamps)          # sequential + other-row neighbours
+    assert est.counters["factor_dem"] == len(stamps)
+    assert n_factors == sum(v for k, v in est.counters.items() if k.startswith("factor_"))
+
+
+def test_cues_switch_off(run: Run) -> None:
+    est = MultiCueEstimator(FusionParams(cues="gps,wo"))
+    feed(est, run)
+    assert {k for k in est.counters if k.startswith("factor_")} == {"factor_prior", "factor_gps", "factor_wo"}
+
+
+def test_silent_sensor_is_counted_and_nodes_continue(run: Run) -> None:
+    est = MultiCueEstimator(FusionParams(cues="gps,wo,imu"))
+    est.dem = run.dem.layer("elevation")
+    gi = 0
+    cut = run.t[len(run.t) // 2]
+    for i, t in enumerate(run.t):
+        while gi < len(run.gps_t) and run.gps_t[gi] <= t:
+            if run.gps_t[gi] < cut:
+                est.add_gps(run.gps_t[gi], run.gps[gi], np.eye(3) * 0.01, run.lever)
+            gi += 1
+        est.add_imu(t, run.gt_up[i])
+        est.add_wheel_odom(t, *run.wo[i])
+    stamps, poses = est.trajectory()
+    assert stamps[-1] > run.t[-1] - 1.5                     # nodes kept coming after GPS fell silent
+    assert est.counters["gps_missing_at_node"] > 10
+    assert np.all(np.isfinite(poses))
+
+
+bad_float = st.sampled_from([float("nan"), float("inf"), -float("inf"), 1e300, -1e300, 0.0])
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(events=st.lists(st.tuples(st.integers(0, 4), st.integers(0, 400), bad_float, st.booleans()),
+                       min_size=1, max_size=40))
+def test_bad_input_never_poisons_the_estimate(run: Run, events: list[tuple[int, int, float, bool]]) -> None:
+    """Garbage samples (NaN/inf, huge, stamps backwards/duplicated) are refused; poses stay finite."""
+    est = MultiCueEstimator(FusionParams(cues="gps,wo,imu,amm,mrf"))
+    bad_at: dict[int, list[tuple[int, float, bool]]] = {}
+    for sensor, idx, value, old_stamp in events:
+        bad_at.setdefault(idx, []).append((sensor, value, old_stamp))
+    gi = 0
+    n = 400
+    for i, t in enumerate(run.t[:n]):
+        while gi < len(run.gps_t) and run.gps_t[gi] <= t:
+            est.add_gps(run.gps_t[gi], run.gps[gi], np.eye(3) * 0.01, run.lever)
+            gi += 1
+        est.add_imu(t, run.gt_up[i])
+        est.add_wheel_odom(t, *run.wo[i])
+        for sensor, value, old_stamp in bad_at.get(i, []):
+            ts = t - 0.5 if old_stamp else t + 0.001
+            if sensor == 0:
+                est.add_gps(ts, np.array([value, 0.0, 0.0]), np.eye(3) * 0.01, run.lever)
+            elif sensor == 1:
+                est.add_gps(ts, run.gps[max(gi - 1, 0)], np.diag(np.full(3, value)), run.lever)
+            elif sensor == 2:
+                est.add_imu(ts, np.array([0.0, value, 1.0]))
+            elif sensor == 3:
+                est.add_wheel_odom(ts, run.wo[i, 0] + value, run.wo[i, 1], run.wo[i, 2])
+            else:
+                est.add_visual_odom(ts, np.array([0.0, 0.0, 0.0]), np.array([value, 0.0, 0.0, 1.0]))
+    stamps, poses = est.trajectory()
+    assert len(stamps) > 10
+    assert np.all(np.isfinite(poses))
+    gt = np.column_stack([np.interp(stamps, run.t, run.gt_xyz[:, i]) for i in range(3)])
+    assert np.max(np.linalg.norm(poses[:, 9:] - gt, axis=1)) < 1.0
