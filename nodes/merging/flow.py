@@ -89,19 +89,21 @@ def patchmatch(src: DescriptorLevel, dst: DescriptorLevel, flow: np.ndarray, rad
 
 
 def cpm_flow(src: list[DescriptorLevel], dst: list[DescriptorLevel], max_offset: float,
-             rng: np.random.Generator, init_samples: int = 64, alpha: float = 1.0,
-             beta: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+             rng: np.random.Generator, alpha: float = 1.0, beta: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """Coarse-to-fine flow from pyramids ``src`` and ``dst`` (finest first); returns finest (flow, cost).
 
-    The top level starts from the best of ``init_samples`` uniform flows in [-max_offset, max_offset]^2.
+    At the top level every cell first tries every flow of the top grid's lattice within
+    [-max_offset, max_offset]^2 (the coarse search is exhaustive, so no basin is missed), then
+    PatchMatch refines; each finer level starts from its parent cell's flow.
     """
     top = src[-1]
-    shape = (*top.valid.shape, 2)
-    flow = np.zeros(shape)
+    flow = np.zeros((*top.valid.shape, 2))
     cost = matching_cost(top, dst[-1], flow, alpha, beta)
-    for _ in range(init_samples):
-        _improve(top, dst[-1], flow, cost, rng.uniform(-max_offset, max_offset, size=shape), alpha, beta)
-    flow, cost = patchmatch(top, dst[-1], flow, max_offset / 4, rng, iterations=6, alpha=alpha, beta=beta)
+    steps = np.arange(-max_offset, max_offset + 1e-9, top.cell)
+    for dx in steps:
+        for dy in steps:
+            _improve(top, dst[-1], flow, cost, np.broadcast_to([dx, dy], flow.shape), alpha, beta)
+    flow, cost = patchmatch(top, dst[-1], flow, top.cell, rng, iterations=4, alpha=alpha, beta=beta)
     for level in range(len(src) - 2, -1, -1):
         fine = src[level]
         h, w = fine.valid.shape

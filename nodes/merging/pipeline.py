@@ -19,6 +19,8 @@ from nodes.merging.flow import BAD_COST, DescriptorLevel, cpm_flow
 from nodes.merging.gridmap import GridMap, build_grid, exg
 from nodes.merging.voting import vote_flow
 
+SUPPORT_M = 1.5  # radius of the coarsest descriptors (DAISY 4 cells, FPFH 3 cells of 0.32 m) plus a margin
+
 
 class RegistrationError(ValueError):
     """The clouds cannot be registered (too few points, no colour, no overlap, no consensus)."""
@@ -82,7 +84,8 @@ def check_cloud(name: str, xyz: np.ndarray, rgb: np.ndarray | None, min_points: 
     return xyz[keep], rgb[keep]
 
 
-def _levels(grid: GridMap, params: MergeParams) -> list[DescriptorLevel]:
+def descriptor_pyramid(grid: GridMap, params: MergeParams) -> list[DescriptorLevel]:
+    """Descriptor levels of ``grid`` for the flow, finest (cell * 2**finest_level) first."""
     out = []
     for level in range(params.finest_level + params.levels):
         if level >= params.finest_level:
@@ -99,13 +102,14 @@ def _levels(grid: GridMap, params: MergeParams) -> list[DescriptorLevel]:
     return out
 
 
-def _grid(xyz: np.ndarray, rgb: np.ndarray, params: MergeParams, rect=None) -> GridMap:
+def grid_map(xyz: np.ndarray, rgb: np.ndarray, params: MergeParams) -> GridMap:
+    """The multimodal grid of a cloud: height and ExG (or r, g, b for the RGB variant)."""
     if params.modality == "rgb":
         scaled = rgb / max(rgb.max(), 1e-9)
         values = {"z": xyz[:, 2], "r": scaled[:, 0], "g": scaled[:, 1], "b": scaled[:, 2]}
     else:
         values = {"z": xyz[:, 2], "exg": exg(rgb)}
-    return build_grid(xyz, values, params.cell_m, params.sigma_m, rect)
+    return build_grid(xyz, values, params.cell_m, params.sigma_m)
 
 
 def _subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -129,15 +133,17 @@ def register_clouds(uav_xyz: np.ndarray, uav_rgb: np.ndarray | None, ugv_xyz: np
     init = np.eye(4) if init is None else np.asarray(init, dtype=np.float64)
     ugv0 = apply(init, ugv_xyz)
     lo, hi = ugv0[:, :2].min(axis=0), ugv0[:, :2].max(axis=0)
-    reach = params.max_offset_m + 0.25 * float(np.max(hi - lo))
+    # searched offsets + what rotation/scale errors move the patch corners + the descriptors' support,
+    # so that no flow target sees the artificial border of the cropped UAV map
+    reach = params.max_offset_m + 0.3 * float(np.max(hi - lo)) + SUPPORT_M
     near = np.all((uav_xyz[:, :2] >= lo - reach) & (uav_xyz[:, :2] <= hi + reach), axis=1)
     if near.sum() < params.min_points:
         raise RegistrationError(
             f"no overlap: {int(near.sum())} UAV points within {reach:.1f} m of the UGV cloud's initial footprint")
     uav_xyz, uav_rgb = uav_xyz[near], uav_rgb[near]
-    uav_grid, ugv_grid = _grid(uav_xyz, uav_rgb, params), _grid(ugv0, ugv_rgb, params)
+    uav_grid, ugv_grid = grid_map(uav_xyz, uav_rgb, params), grid_map(ugv0, ugv_rgb, params)
     timings["grid"] = time.perf_counter() - t0
-    src, dst = _levels(ugv_grid, params), _levels(uav_grid, params)
+    src, dst = descriptor_pyramid(ugv_grid, params), descriptor_pyramid(uav_grid, params)
     timings["descriptors"] = time.perf_counter() - t0 - sum(timings.values())
     flow, cost = cpm_flow(src, dst, params.max_offset_m, rng, alpha=params.alpha, beta=params.beta)
     timings["flow"] = time.perf_counter() - t0 - sum(timings.values())
