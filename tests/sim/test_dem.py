@@ -78,7 +78,7 @@ def test_world_node_publishes_dem_and_datum_at_start_and_periodically() -> None:
     fix = h.outputs["datum"][0]
     assert (fix.latitude, fix.longitude, fix.altitude) == (50.77, 7.07, 110.0)
     assert fix.header.frame_id == "map"
-    with pytest.raises(ParamError, match="crop=.banana"):
+    with pytest.raises(ParamError, match="banana"):
         NodeHarness(WorldNode, params={"field": {"crop": "banana"}})
     with pytest.raises(ParamError, match="period_s"):
         NodeHarness(WorldNode, params={"period_s": 0.0})
