@@ -1,0 +1,376 @@
+"""Localization dataset generator: the rover drives a pattern over the field, the sensors sample it.
+
+``UgvSimulation(config).steps()`` yields, per simulation step, the ``(topic, message, stamp_ns)``
+triples of the topic contract (docs/contracts.md, "Topic contract (UGV)") that are due at that
+step, so the stream is sorted by stamp and writing a recording is one loop
+(``write_recording``). The rover is steered by pure pursuit on its true pose (a perfect
+localizer), with a small Gauss-Markov steering disturbance so the track wiggles like a real
+one. The message builders (``*_message``) are shared with the live sensors node.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agrigraph import msgs
+from nodes.sim import gridmap
+from nodes.sim.field import Field, FieldConfig
+from nodes.sim.follower import FollowerConfig, PurePursuit
+from nodes.sim.patterns import PatternConfig, Segment, make_pattern
+from nodes.sim.rover import Rover, RoverConfig, RoverState, SampledTerrain, quaternion_from_euler
+from nodes.sim.sensors import (
+    GnssConfig,
+    GnssFix,
+    ImuSample,
+    SensorSuite,
+    SensorSuiteConfig,
+    VisualOdom,
+    WheelOdom,
+    gauss_markov_step,
+)
+
+START_NS = 1_760_000_000_000_000_000     # dataset epoch: 2025-10-09T08:53:20Z
+UNKNOWN_VAR = 1e6                         # variance of a component the sensor does not measure
+
+# Sensor extrinsics in base_link (rear axle centre on the ground): translation, quaternion (x, y, z, w)
+CAMERA_HEIGHT_M = 1.0
+EXTRINSICS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float, float]]] = {
+    "gps_antenna": (GnssConfig().lever_arm_m, (0.0, 0.0, 0.0, 1.0)),
+    "imu": ((0.4, 0.0, 0.6), (0.0, 0.0, 0.0, 1.0)),
+    "lidar": ((1.7, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0)),
+    "camera": ((0.7, 0.0, CAMERA_HEIGHT_M), (1.0, 0.0, 0.0, 0.0)),   # nadir: optical z down, x forward
+}
+
+TOPIC_TYPES = {
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/field/dem": "grid_map_msgs/msg/GridMap",
+    "/map/datum": "sensor_msgs/msg/NavSatFix",
+    "/ugv/ground_truth": "geometry_msgs/msg/PoseStamped",
+    "/ugv/gps/fix": "sensor_msgs/msg/NavSatFix",
+    "/ugv/wheel_odom": "nav_msgs/msg/Odometry",
+    "/ugv/visual_odom": "nav_msgs/msg/Odometry",
+    "/ugv/imu": "sensor_msgs/msg/Imu",
+    "/ugv/lidar/points": "sensor_msgs/msg/PointCloud2",
+    "/ugv/camera/rgb": "sensor_msgs/msg/Image",
+    "/ugv/camera/nir": "sensor_msgs/msg/Image",
+}
+
+
+@dataclass(frozen=True)
+class UgvSimConfig:
+    """Everything that defines one dataset (same config and seed: identical messages)."""
+
+    pattern: str = "A"
+    gps: str = "rtk"
+    outage: bool = False
+    duration_s: float | None = None        # None: until the pattern is done
+    camera: bool = False
+    lidar: bool = True
+    seed: int = 0
+    dt_s: float = 0.05                     # rover integration step
+    control_hz: float = 20.0
+    ground_truth_hz: float = 20.0
+    lidar_hz: float = 1.0                  # reduced from the real 10 Hz to keep generation fast
+    camera_hz: float = 1.0
+    steer_disturbance_rad: float = 0.01
+    steer_disturbance_tau_s: float = 2.0
+    world: FieldConfig = field(default_factory=FieldConfig)
+    route: PatternConfig = field(default_factory=PatternConfig)
+    rover: RoverConfig = field(default_factory=RoverConfig)
+    sensors: SensorSuiteConfig = field(default_factory=SensorSuiteConfig)
+
+    def __post_init__(self) -> None:
+        if self.gps not in ("rtk", "ppp"):
+            raise ValueError(f"UgvSimConfig.gps must be 'rtk' or 'ppp', got {self.gps!r}")
+        if self.outage and self.gps != "rtk":
+            raise ValueError("UgvSimConfig.outage degrades RTK; it needs gps='rtk'")
+        if self.duration_s is not None and not (np.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ValueError(f"UgvSimConfig.duration_s must be positive, got {self.duration_s!r}")
+        for name in ("dt_s", "control_hz", "ground_truth_hz", "lidar_hz", "camera_hz"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"UgvSimConfig.{name} must be positive, got {getattr(self, name)!r}")
+
+
+def route_times(route: list[Segment]) -> np.ndarray:
+    """Planned start time of every segment and the end time (nominal speeds, no acceleration)."""
+    return np.concatenate([[0.0], np.cumsum([s.length_m / s.speed_m_s for s in route])])
+
+
+def outage_window(route: list[Segment]) -> tuple[float, float]:
+    """RTK outage of thesis Dataset C: from the middle of the third row for 1.5 row lengths."""
+    rows = [i for i, s in enumerate(route) if s.row is not None]
+    if len(rows) < 3:
+        raise ValueError(f"the outage dataset needs at least 3 rows in the pattern, got {len(rows)}")
+    times, seg = route_times(route), route[rows[2]]
+    row_time = seg.length_m / seg.speed_m_s
+    start = times[rows[2]] + 0.5 * row_time
+    return float(start), float(start + 1.5 * row_time)
+
+
+# ----------------------------------------------------------------------------- messages
+
+def _quat_msg(q: np.ndarray) -> Any:
+    return msgs.new("geometry_msgs/msg/Quaternion", x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
+
+
+def _point_msg(p: np.ndarray) -> Any:
+    return msgs.new("geometry_msgs/msg/Point", x=float(p[0]), y=float(p[1]), z=float(p[2]))
+
+
+def _vector_msg(v: np.ndarray) -> Any:
+    return msgs.new("geometry_msgs/msg/Vector3", x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def _cov6(diag: np.ndarray) -> np.ndarray:
+    return np.diag(np.asarray(diag, float)).ravel()
+
+
+def quaternion_from_matrix(rot: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) of a rotation matrix (Shepperd's method, w >= 0)."""
+    from scipy.spatial.transform import Rotation
+
+    q = Rotation.from_matrix(rot).as_quat()
+    return q if q[3] >= 0 else -q
+
+
+def ground_truth_message(state: RoverState, stamp_ns: int) -> Any:
+    """``geometry_msgs/PoseStamped`` of base_link in ``map``."""
+    pose = msgs.new("geometry_msgs/msg/Pose", position=_point_msg(state.position),
+                    orientation=_quat_msg(state.quaternion))
+    return msgs.new("geometry_msgs/msg/PoseStamped", header=msgs.header(stamp_ns, "map"), pose=pose)
+
+
+def navsatfix_message(lat: float, lon: float, alt: float, stamp_ns: int, frame_id: str, *,
+                      status: int, sigma: np.ndarray | None) -> Any:
+    """``sensor_msgs/NavSatFix``; ``sigma`` (east, north, up std) gives a diagonal covariance in m²."""
+    nav_status = msgs.new("sensor_msgs/msg/NavSatStatus", status=status, service=1)   # SERVICE_GPS
+    if sigma is None:
+        cov, cov_type = np.zeros(9), 0   # COVARIANCE_TYPE_UNKNOWN
+    else:
+        cov, cov_type = np.diag(np.asarray(sigma, float) ** 2).ravel(), 2   # DIAGONAL_KNOWN
+    return msgs.new("sensor_msgs/msg/NavSatFix", header=msgs.header(stamp_ns, frame_id), status=nav_status,
+                    latitude=float(lat), longitude=float(lon), altitude=float(alt),
+                    position_covariance=cov, position_covariance_type=cov_type)
+
+
+def gnss_message(fix: GnssFix, world: Field, stamp_ns: int) -> Any:
+    """The receiver's fix as NavSatFix (WGS84 through the field's geodesy)."""
+    lat, lon, alt = world.frame.to_wgs84(*fix.position)
+    return navsatfix_message(float(lat), float(lon), float(alt), stamp_ns, "gps_antenna", status=fix.status,
+                             sigma=fix.sigma)
+
+
+def wheel_odom_message(odom: WheelOdom, stamp_ns: int) -> Any:
+    """Planar wheel odometry as ``nav_msgs/Odometry`` (odom -> base_link); z/roll/pitch unknown."""
+    q = quaternion_from_euler(0.0, 0.0, odom.yaw)
+    pose_cov = _cov6([odom.pose_var[0], odom.pose_var[1], UNKNOWN_VAR, UNKNOWN_VAR, UNKNOWN_VAR, odom.pose_var[2]])
+    twist_cov = _cov6([odom.twist_var[0], 1e-4, UNKNOWN_VAR, UNKNOWN_VAR, UNKNOWN_VAR, odom.twist_var[1]])
+    pose = msgs.new("geometry_msgs/msg/PoseWithCovariance", covariance=pose_cov,
+                    pose=msgs.new("geometry_msgs/msg/Pose", position=_point_msg([odom.x, odom.y, 0.0]),
+                                  orientation=_quat_msg(q)))
+    twist = msgs.new("geometry_msgs/msg/TwistWithCovariance", covariance=twist_cov,
+                     twist=msgs.new("geometry_msgs/msg/Twist", linear=_vector_msg([odom.speed, 0.0, 0.0]),
+                                    angular=_vector_msg([0.0, 0.0, odom.yaw_rate])))
+    return msgs.new("nav_msgs/msg/Odometry", header=msgs.header(stamp_ns, "odom"), child_frame_id="base_link",
+                    pose=pose, twist=twist)
+
+
+def visual_odom_message(vo: VisualOdom, dt: float, stamp_ns: int, frames: int) -> Any:
+    """6-DoF VO as ``nav_msgs/Odometry`` (vo_odom -> base_link); the covariance grows with the frames."""
+    pose = msgs.new("geometry_msgs/msg/PoseWithCovariance", covariance=_cov6(vo.step_var * max(frames, 1)),
+                    pose=msgs.new("geometry_msgs/msg/Pose", position=_point_msg(vo.pose[:3, 3]),
+                                  orientation=_quat_msg(quaternion_from_matrix(vo.pose[:3, :3]))))
+    rot = vo.delta[:3, :3]
+    rotvec = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]]) / 2
+    twist = msgs.new("geometry_msgs/msg/TwistWithCovariance", covariance=_cov6(vo.step_var / dt**2),
+                     twist=msgs.new("geometry_msgs/msg/Twist", linear=_vector_msg(vo.delta[:3, 3] / dt),
+                                    angular=_vector_msg(rotvec / dt)))
+    return msgs.new("nav_msgs/msg/Odometry", header=msgs.header(stamp_ns, "vo_odom"), child_frame_id="base_link",
+                    pose=pose, twist=twist)
+
+
+def imu_message(sample: ImuSample, stamp_ns: int, gyro_var: float, accel_var: float) -> Any:
+    """``sensor_msgs/Imu`` in frame ``imu``: roll/pitch meaningful, yaw variance huge."""
+    return msgs.new(
+        "sensor_msgs/msg/Imu", header=msgs.header(stamp_ns, "imu"),
+        orientation=_quat_msg(quaternion_from_euler(sample.roll, sample.pitch, sample.yaw)),
+        orientation_covariance=np.diag(sample.orientation_var).ravel(),
+        angular_velocity=_vector_msg(sample.angular_velocity),
+        angular_velocity_covariance=np.diag([gyro_var] * 3).ravel(),
+        linear_acceleration=_vector_msg(sample.linear_acceleration),
+        linear_acceleration_covariance=np.diag([accel_var] * 3).ravel())
+
+
+def tf_static_message(stamp_ns: int) -> Any:
+    """``tf2_msgs/TFMessage`` with base_link -> every sensor frame."""
+    transforms = []
+    for child, (t, q) in EXTRINSICS.items():
+        tf = msgs.new("geometry_msgs/msg/Transform", translation=_vector_msg(t), rotation=_quat_msg(np.array(q)))
+        transforms.append(msgs.new("geometry_msgs/msg/TransformStamped", header=msgs.header(stamp_ns, "base_link"),
+                                   child_frame_id=child, transform=tf))
+    return msgs.new("tf2_msgs/msg/TFMessage", transforms=transforms)
+
+
+def image_message(pixels: np.ndarray, stamp_ns: int, frame_id: str) -> Any:
+    """``sensor_msgs/Image`` (rgb8 for HxWx3, mono8 for HxW uint8)."""
+    pixels = np.ascontiguousarray(pixels, dtype=np.uint8)
+    channels = 1 if pixels.ndim == 2 else pixels.shape[2]
+    encoding = {1: "mono8", 3: "rgb8"}[channels]
+    return msgs.new("sensor_msgs/msg/Image", header=msgs.header(stamp_ns, frame_id), height=pixels.shape[0],
+                    width=pixels.shape[1], encoding=encoding, is_bigendian=0, step=pixels.shape[1] * channels,
+                    data=pixels.ravel())
+
+
+def pointcloud_message(points: np.ndarray, stamp_ns: int, frame_id: str) -> Any:
+    """``sensor_msgs/PointCloud2`` with float32 fields x, y, z (unorganized)."""
+    pts = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
+    fields = [msgs.new("sensor_msgs/msg/PointField", name=n, offset=4 * i, datatype=7, count=1)   # FLOAT32
+              for i, n in enumerate("xyz")]
+    return msgs.new("sensor_msgs/msg/PointCloud2", header=msgs.header(stamp_ns, frame_id), height=1,
+                    width=len(pts), fields=fields, is_bigendian=False, point_step=12, row_step=12 * len(pts),
+                    data=pts.view(np.uint8).ravel(), is_dense=True)
+
+
+# ----------------------------------------------------------------------------- the simulation
+
+def _every(rate_hz: float, dt: float) -> int:
+    steps = round(1.0 / (rate_hz * dt))
+    if steps < 1 or abs(steps * dt * rate_hz - 1.0) > 1e-6:
+        raise ValueError(f"rate {rate_hz} Hz is not a whole multiple of the simulation step {dt} s")
+    return steps
+
+
+class UgvSimulation:
+    """One dataset run; iterate ``steps()`` (or ``messages()``) once."""
+
+    def __init__(self, config: UgvSimConfig) -> None:
+        self.config = c = config
+        self.world = Field(replace(c.world, seed=c.seed))
+        self.route = make_pattern(c.pattern, self.world.rows, self.world.row_extent, c.route)
+        gnss = replace(c.sensors.gnss, mode=c.gps, outage=outage_window(self.route) if c.outage else None,
+                       lever_arm_m=EXTRINSICS["gps_antenna"][0])
+        self.sensors = SensorSuite(replace(c.sensors, gnss=gnss), c.seed)
+        start = self.route[0].points
+        heading = float(np.arctan2(*(start[1] - start[0])[::-1]))
+        if self.route[0].direction < 0:
+            heading += np.pi
+        pts = np.concatenate([seg.points for seg in self.route])
+        margin = 5.0
+        self.terrain = SampledTerrain(self.world, (pts[:, 0].min() - margin, pts[:, 0].max() + margin,
+                                                   pts[:, 1].min() - margin, pts[:, 1].max() + margin))
+        self.rover = Rover(self.terrain, c.rover, x=float(start[0, 0]), y=float(start[0, 1]), yaw=heading)
+        self.follower = PurePursuit(self.route, FollowerConfig(wheelbase_m=c.rover.wheelbase_m,
+                                                               max_steer_rad=c.rover.max_steer_rad))
+        self.lidar = self._make_lidar() if c.lidar else None
+        self.rng = np.random.default_rng(np.random.SeedSequence(c.seed).spawn(6)[5])
+        planned = route_times(self.route)[-1] * 1.1 + 20.0
+        self.planned_s = min(planned, c.duration_s) if c.duration_s else planned
+        if c.outage and self.sensors.config.gnss.outage[0] >= self.planned_s:
+            raise ValueError(f"the RTK outage starts at {self.sensors.config.gnss.outage[0]:.0f} s, "
+                             f"after the end of the run ({self.planned_s:.0f} s)")
+
+    def _make_lidar(self) -> Callable[[RoverState], np.ndarray]:
+        """A function of the rover state giving one scan as (N, 3) points in the ``lidar`` frame."""
+        try:
+            from nodes.sim import lidar
+        except ImportError as exc:
+            raise RuntimeError("the LiDAR needs nodes.sim.lidar (sim-geometry), which cannot be imported: "
+                               f"{exc}; run with lidar=False / --no-lidar") from exc
+        raise RuntimeError(f"nodes.sim.lidar exists but is not wired here yet: {lidar.__file__}")
+
+    @property
+    def n_steps(self) -> int:
+        """Upper bound of the number of steps (the run stops earlier when the pattern is done)."""
+        return int(np.ceil(self.planned_s / self.config.dt_s))
+
+    def static_messages(self, stamp_ns: int) -> list[tuple[str, Any, int]]:
+        """/tf_static, /field/dem and /map/datum."""
+        d = self.world.datum
+        datum = navsatfix_message(d.lat, d.lon, d.alt, stamp_ns, "map", status=2, sigma=None)
+        return [("/tf_static", tf_static_message(stamp_ns), stamp_ns),
+                ("/field/dem", gridmap.to_message(self.world.dem(), stamp_ns), stamp_ns),
+                ("/map/datum", datum, stamp_ns)]
+
+    def steps(self) -> Iterator[list[tuple[str, Any, int]]]:
+        """Per simulation step, the messages due then (first step: the static ones too)."""
+        c, s = self.config, self.sensors
+        dt = c.dt_s
+        every = {name: _every(rate, dt) for name, rate in s.rates_hz().items()}
+        every.update(control=_every(c.control_hz, dt), truth=_every(c.ground_truth_hz, dt),
+                     lidar=_every(c.lidar_hz, dt), camera=_every(c.camera_hz, dt))
+        gyro_var, accel_var = s.config.imu.gyro_noise_rad_s**2, s.config.imu.accel_noise_m_s2**2
+        disturbance = np.zeros(1)
+        command = self.follower.command(self.rover.state.x, self.rover.state.y, self.rover.state.yaw)
+        state, vo_frames = self.rover.snapshot(), 0
+        for k in range(self.n_steps):
+            stamp = START_NS + round(state.t * 1e9)
+            out: list[tuple[str, Any, int]] = self.static_messages(stamp) if k == 0 else []
+            if k % every["truth"] == 0:
+                out.append(("/ugv/ground_truth", ground_truth_message(state, stamp), stamp))
+            if k % every["gnss"] == 0:
+                out.append(("/ugv/gps/fix", gnss_message(s.gnss.measure(state), self.world, stamp), stamp))
+            if k % every["wheel"] == 0:
+                out.append(("/ugv/wheel_odom", wheel_odom_message(s.wheel.measure(state), stamp), stamp))
+            if k % every["vo"] == 0:
+                vo = s.vo.measure(state)
+                vo_frames += 1
+                out.append(("/ugv/visual_odom", visual_odom_message(vo, 1.0 / s.config.vo.rate_hz, stamp,
+                                                                    vo_frames), stamp))
+            if k % every["imu"] == 0:
+                out.append(("/ugv/imu", imu_message(s.imu.measure(state), stamp, gyro_var, accel_var), stamp))
+            if self.lidar is not None and k % every["lidar"] == 0:
+                out.append(("/ugv/lidar/points", pointcloud_message(self.lidar(state), stamp, "lidar"), stamp))
+            if c.camera and k % every["camera"] == 0:
+                out.extend(self._camera_messages(state, stamp))
+            yield out
+            if k % every["control"] == 0:
+                command = self.follower.command(state.x, state.y, state.yaw)
+                if command.done:
+                    return
+            disturbance = gauss_markov_step(disturbance, dt, c.steer_disturbance_rad, c.steer_disturbance_tau_s,
+                                            self.rng)
+            state = self.rover.step(dt, command.speed, command.steer + float(disturbance[0]))
+
+    def messages(self) -> Iterator[tuple[str, Any, int]]:
+        """All ``(topic, message, stamp_ns)`` of the run, sorted by stamp."""
+        for batch in self.steps():
+            yield from batch
+
+    def _camera_messages(self, state: RoverState, stamp_ns: int) -> list[tuple[str, Any, int]]:
+        from nodes.sim.render import render_camera
+
+        (ox, oy, oz), _ = EXTRINSICS["camera"]
+        cy, sy = np.cos(state.yaw), np.sin(state.yaw)
+        cx_, cy_ = state.x + cy * ox - sy * oy, state.y + sy * ox + cy * oy
+        ground = float(self.world.height(np.array([cx_]), np.array([cy_]))[0])
+        half = 1.0   # the 1296x966 view at 1 m covers about 0.6 x 0.45 m
+        plants = self.world.plants_in(cx_ - half, cx_ + half, cy_ - half, cy_ + half)
+        image = render_camera(plants, (cx_, cy_, ground + oz, state.yaw), ground_z=ground,
+                              soil_seed=self.config.seed, noise_seed=int(stamp_ns // 1_000_000) & 0x7FFFFFFF)
+        return [("/ugv/camera/rgb", image_message(image.rgb, stamp_ns, "camera"), stamp_ns),
+                ("/ugv/camera/nir", image_message(image.nir, stamp_ns, "camera"), stamp_ns)]
+
+
+def write_recording(config: UgvSimConfig, path: str | Path, *, progress_bar: bool = True) -> dict[str, Any]:
+    """Run the simulation into an MCAP file; returns a summary (messages, simulated and wall seconds)."""
+    import time
+
+    from agrigraph.cli import progress
+    from agrigraph.record import McapWriter
+
+    sim = UgvSimulation(config)
+    wall0, count, last_ns = time.perf_counter(), 0, START_NS
+    with McapWriter(path) as writer:
+        steps = progress(sim.steps(), total=sim.n_steps, desc="sim ugv") if progress_bar else sim.steps()
+        for batch in steps:
+            for topic, message, stamp in batch:
+                writer.write(topic, message, stamp, typename=TOPIC_TYPES[topic])
+                count += 1
+                last_ns = stamp
+    return {"messages": count, "sim_s": (last_ns - START_NS) / 1e9, "wall_s": time.perf_counter() - wall0,
+            "path": str(path), "outage_s": sim.sensors.config.gnss.outage}
