@@ -13,6 +13,7 @@ COMMAND_MODULES = (
     "nodes.segmentation.cli",
     "nodes.fusion.cli",
     "nodes.sim.synth_cli",
+    "nodes.sim.cli",
 )
 
 
