@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 import sys
 import threading
@@ -74,6 +75,7 @@ def launch(args: argparse.Namespace) -> int:
     except GraphError as exc:
         print(exc, file=sys.stderr)
         return 2
+    logging.basicConfig(level=logging.INFO, stream=sys.stdout, format="[launch] %(message)s")
     launcher = Launcher(graph, host=args.host, record=args.record)
     install_signal_handlers(launcher)
     return launcher.run(duration_s=args.duration)
