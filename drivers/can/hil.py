@@ -1,0 +1,275 @@
+"""Hardware-in-the-loop loopback: driver node + simulated rover node talking udp_multicast in a lo-only netns.
+
+``run_loopback`` (outside the namespace) creates the namespace and starts three processes in it:
+this module's ``client`` (holds the Zenoh rendezvous, logs every CAN frame with python-can's own
+``can.Logger``, publishes ``/ugv/cmd_vel``, records ``/ugv/can/odom`` and ``/ugv/ground_truth``,
+injects bad frames, queries the driver status) and the two nodes through ``agrigraph.runner``.
+``echo``/``ping`` measure the bare udp_multicast frame round trip between two processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import can
+
+from agrigraph import keys, msgs
+from agrigraph.bus import Bus, BusConfig
+from agrigraph.runner import NodeSpec
+from drivers.can.bus import UDP_MULTICAST_GROUP, UDP_MULTICAST_PORT, open_bus
+from drivers.can.netns import LoopbackNamespace
+
+RENDEZVOUS = "tcp/127.0.0.1:7461"
+PING_ID, PONG_ID = 0x7A0, 0x7A1
+DRIVER_TOPICS = {"inputs": {"cmd_vel": "/ugv/cmd_vel", "estop": "/ugv/estop"},
+                 "outputs": {"odom": "/ugv/can/odom", "joint_states": "/ugv/can/joint_states",
+                             "battery": "/ugv/battery", "diagnostics": "/diagnostics"}}
+INJECT = 5  # frames of each bad kind
+
+
+def _bad_frames() -> dict[str, can.Message]:
+    return {
+        "unknown_id": can.Message(arbitration_id=0x7F0, data=b"\x00" * 8, is_extended_id=False),
+        "bad_length": can.Message(arbitration_id=0x221, data=b"\x00" * 3, is_extended_id=False),
+        "bad_checksum": can.Message(arbitration_id=0x311, data=b"\x12" * 8, is_extended_id=False),
+        "out_of_range": can.Message(arbitration_id=0x361, data=bytes([200, 90, 0x80, 0x12, 0, 0, 0, 0]),
+                                    is_extended_id=False),  # state of charge 200 %
+    }
+
+
+class Client:
+    """The test bench inside the namespace: commands in over Zenoh, odometry and CAN frames recorded."""
+
+    def __init__(self, log_path: Path) -> None:
+        self.zenoh = Bus(BusConfig(rendezvous=RENDEZVOUS, listen=True))
+        self.cmd = self.zenoh.publisher("/ugv/cmd_vel", "geometry_msgs/msg/TwistStamped")
+        self.lock = threading.Lock()
+        self.odom: list[tuple[int, Any]] = []
+        self.truth: list[tuple[int, Any]] = []
+        self.zenoh.subscribe("/ugv/can/odom", "nav_msgs/msg/Odometry", self._sink(self.odom))
+        self.zenoh.subscribe("/ugv/ground_truth", "geometry_msgs/msg/PoseStamped", self._sink(self.truth))
+        self.can = open_bus("udp_multicast", UDP_MULTICAST_GROUP, port=UDP_MULTICAST_PORT)
+        self.logger = can.Logger(str(log_path))
+        self.notifier = can.Notifier(self.can, [self.logger], timeout=0.05)
+        self.commands: list[tuple[int, float, float]] = []
+
+    def _sink(self, store: list) -> Any:
+        def on_sample(sample: Any) -> None:
+            now = time.monotonic_ns()
+            with self.lock:
+                store.append((now, msgs.deserialize(sample.data, sample.typename)))
+        return on_sample
+
+    def send(self, v: float, w: float) -> int:
+        now = time.time_ns()
+        msg = msgs.new("geometry_msgs/msg/TwistStamped", header=msgs.header(now, "base_link"))
+        msg.twist.linear.x, msg.twist.angular.z = v, w
+        stamp = time.monotonic_ns()
+        self.cmd.publish(msg, now)
+        self.commands.append((stamp, v, w))
+        return stamp
+
+    def drive(self, seconds: float, v: float, w: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.send(v, w)
+            time.sleep(0.05)
+
+    def latency_trials(self, trials: int) -> list[float]:
+        """Step the speed 0.2 <-> 0.3 m/s; time from cmd_vel to the first odometry showing the change."""
+        latencies = []
+        v = 0.2
+        self.drive(1.0, v, 0.0)
+        for _ in range(trials):
+            with self.lock:
+                before = self.odom[-1][1].twist.twist.linear.x
+            target = 0.3 if v == 0.2 else 0.2
+            t0 = self.send(target, 0.0)
+            seen = None
+            deadline = time.monotonic() + 0.4
+            while time.monotonic() < deadline:
+                time.sleep(0.05 - (time.monotonic_ns() - t0) / 1e9 % 0.05)
+                with self.lock:
+                    seen = seen or next((t for t, m in self.odom if t > t0 and
+                                         (m.twist.twist.linear.x - before) * (target - v) > 0.002), None)
+                self.send(target, 0.0)
+            if seen is not None:
+                latencies.append((seen - t0) / 1e6)
+            v = target
+        return latencies
+
+    def wait_for_odometry(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self.lock:
+                if len(self.odom) > 5:
+                    return
+            time.sleep(0.05)
+        raise TimeoutError(f"no odometry from the CAN driver within {timeout_s} s")
+
+    def status(self, node_id: str) -> dict[str, Any]:
+        replies = self.zenoh.query(f"{keys.node_key(keys.DEFAULT_NAMESPACE, node_id)}/status", timeout_s=2.0)
+        return next(iter(replies.values()))["counters"] if replies else {}
+
+    def close(self) -> None:
+        self.notifier.stop()  # also stops (flushes and closes) the logger
+        self.can.shutdown()
+        self.zenoh.close()
+
+
+def client_main(out: Path, log_path: Path, drive_s: float, trials: int) -> None:
+    """The scenario: drive, latency steps, bad frames, silence (watchdog), then status."""
+    client = Client(log_path)
+    try:
+        client.wait_for_odometry(60.0)
+        print("odometry flowing", flush=True)
+        phases = {"start": time.monotonic_ns()}
+        client.drive(drive_s, 0.6, 0.1)
+        phases["latency"] = time.monotonic_ns()
+        latencies = client.latency_trials(trials)
+        print(f"latency trials: {latencies}", flush=True)
+        phases["inject"] = time.monotonic_ns()
+        for frame in _bad_frames().values():
+            for _ in range(INJECT):
+                client.can.send(frame)
+                time.sleep(0.002)
+        client.drive(0.3, 0.3, 0.0)
+        phases["silence"] = time.monotonic_ns()
+        time.sleep(2.0)  # watchdog -> zero speed -> the rover brakes to a stop
+        print("querying status", flush=True)
+        counters = {"driver": client.status("can_driver"), "rover": client.status("sim_rover")}
+        with client.lock:
+            odom = [(t, msgs.stamp_ns(m.header.stamp), m.pose.pose.position.x, m.pose.pose.position.y,
+                     m.pose.pose.orientation.z, m.pose.pose.orientation.w, m.twist.twist.linear.x,
+                     m.twist.twist.angular.z) for t, m in client.odom]
+            truth = [(t, m.pose.position.x, m.pose.position.y) for t, m in client.truth]
+        out.write_text(json.dumps({"odom": odom, "truth": truth, "commands": client.commands,
+                                   "latency_ms": latencies, "counters": counters, "phases": phases,
+                                   "injected": dict.fromkeys(_bad_frames(), INJECT)}))
+    finally:
+        client.close()
+
+
+def echo_main(seconds: float) -> None:
+    """Answer every ping frame with a pong carrying the same payload."""
+    bus = open_bus("udp_multicast", UDP_MULTICAST_GROUP, port=UDP_MULTICAST_PORT)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        frame = bus.recv(0.1)
+        if frame is not None and frame.arbitration_id == PING_ID:
+            bus.send(can.Message(arbitration_id=PONG_ID, data=frame.data, is_extended_id=False))
+    bus.shutdown()
+
+
+def ping_main(out: Path, count: int) -> None:
+    """Frame round trips through the echo process [ms], written as JSON."""
+    bus = open_bus("udp_multicast", UDP_MULTICAST_GROUP, port=UDP_MULTICAST_PORT)
+    rtts = []
+    for i in range(count + 20):
+        payload = i.to_bytes(8, "little")
+        t0 = time.perf_counter_ns()
+        bus.send(can.Message(arbitration_id=PING_ID, data=payload, is_extended_id=False))
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            frame = bus.recv(0.5)
+            if frame is not None and frame.arbitration_id == PONG_ID and bytes(frame.data) == payload:
+                if i >= 20:  # warm-up
+                    rtts.append((time.perf_counter_ns() - t0) / 1e6)
+                break
+        time.sleep(0.002)
+    bus.shutdown()
+    out.write_text(json.dumps(rtts))
+
+
+def _node_env(spec: NodeSpec) -> dict[str, str]:
+    return {**os.environ, "AGRIGRAPH_NODE_SPEC": spec.to_json()}
+
+
+def run_loopback(workdir: Path, *, drive_s: float = 3.0, trials: int = 3, timeout_s: float = 120.0,
+                 nice: int = 0) -> dict[str, Any]:
+    """Run the HIL scenario in a fresh loopback namespace; returns the client's results plus the paths."""
+    out, log_path = workdir / "hil.json", workdir / "frames.blf"
+    prefix = ["nice", "-n", str(nice)] if nice else []
+    py = [*prefix, sys.executable]
+    can_params = {"interface": "udp_multicast", "channel": UDP_MULTICAST_GROUP, "port": UDP_MULTICAST_PORT}
+    rover = NodeSpec(id="sim_rover", module="drivers.can.sim_rover_node", params=can_params,
+                     outputs={"ground_truth": "/ugv/ground_truth"}, rendezvous=RENDEZVOUS)
+    driver = NodeSpec(id="can_driver", module="drivers.can.node", params=can_params,
+                      rendezvous=RENDEZVOUS, **DRIVER_TOPICS)
+    with LoopbackNamespace() as ns:
+        interfaces = ns.interfaces()
+        logs = {name: open(workdir / f"{name}.log", "w") for name in ("client", "sim_rover", "can_driver")}  # noqa: SIM115
+        try:
+            client = ns.popen([*py, "-m", "drivers.can.hil", "client", "--out", str(out), "--log", str(log_path),
+                               "--drive-s", str(drive_s), "--trials", str(trials)],
+                              stdout=logs["client"], stderr=subprocess.STDOUT)
+            time.sleep(0.5)  # the client holds the rendezvous and starts logging frames first
+            for spec in (rover, driver):
+                ns.popen([*py, "-m", "agrigraph.runner"], env=_node_env(spec),
+                         stdout=logs[spec.id], stderr=subprocess.STDOUT)
+            rc = client.wait(timeout_s)
+        finally:
+            ns.stop_processes()
+            for f in logs.values():
+                f.close()
+    if rc != 0 or not out.exists():
+        tail = (workdir / "client.log").read_text()[-3000:]
+        raise RuntimeError(f"HIL client failed (exit {rc}):\n{tail}")
+    result = json.loads(out.read_text())
+    result.update(interfaces=interfaces, namespace=ns.name, frames_log=str(log_path))
+    return result
+
+
+def run_ping(workdir: Path, count: int = 500, nice: int = 0) -> list[float]:
+    """Bare udp_multicast frame round trips [ms] between two processes in a loopback namespace."""
+    out = workdir / "ping.json"
+    prefix = ["nice", "-n", str(nice)] if nice else []
+    with LoopbackNamespace() as ns:
+        ns.popen([*prefix, sys.executable, "-m", "drivers.can.hil", "echo", "--seconds", str(30 + count * 0.01)])
+        time.sleep(1.0)
+        ping = ns.popen([*prefix, sys.executable, "-m", "drivers.can.hil", "ping", "--out", str(out),
+                         "--count", str(count)])
+        ping.wait(60 + count * 0.05)
+    return json.loads(out.read_text())
+
+
+def percentile(values: list[float], q: float) -> float:
+    """The q-quantile (0..1) by linear interpolation."""
+    return statistics.quantiles(values, n=1000, method="inclusive")[round(q * 1000) - 1] if len(values) > 1 \
+        else values[0]
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the processes inside the namespace."""
+    parser = argparse.ArgumentParser(prog="python -m drivers.can.hil")
+    sub = parser.add_subparsers(dest="role", required=True)
+    c = sub.add_parser("client")
+    c.add_argument("--out", type=Path, required=True)
+    c.add_argument("--log", type=Path, required=True)
+    c.add_argument("--drive-s", type=float, default=3.0)
+    c.add_argument("--trials", type=int, default=3)
+    e = sub.add_parser("echo")
+    e.add_argument("--seconds", type=float, default=30.0)
+    p = sub.add_parser("ping")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--count", type=int, default=500)
+    args = parser.parse_args(argv)
+    if args.role == "client":
+        client_main(args.out, args.log, args.drive_s, args.trials)
+    elif args.role == "echo":
+        echo_main(args.seconds)
+    else:
+        ping_main(args.out, args.count)
+
+
+if __name__ == "__main__":
+    main()
