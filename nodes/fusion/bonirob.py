@@ -171,14 +171,9 @@ def import_bonirob(root: str | Path, out: str | Path, *, camera: bool = True) ->
     odom = read_table(session / "odometry" / "odom.txt", 7)
     if len(leica) < 2:
         raise BonirobLayoutError("the Leica track needs at least two fixes")
-    datum = Datum(*leica[0, 1:4])
+    datum = Datum(*(float(v) for v in leica[0, 1:4]))   # python floats: LocalFrame puts repr() in PROJ
     frame = LocalFrame(datum)
-    t0 = _ns(min(leica[0, 0], ublox[0, 0] if len(ublox) else np.inf, odom[0, 0] if len(odom) else np.inf))
-    items: list[tuple[str, int, Any]] = [
-        ("/tf_static", t0, _tf_static(ext, t0)),
-        ("/map/datum", t0, navsatfix_message(datum.lat, datum.lon, datum.alt, t0, "map", status=2, sigma=None)),
-    ]
-    items += [("/ugv/gps/fix", _ns(r[0]), _ublox_fix(r)) for r in ublox]
+    items: list[tuple[str, int, Any]] = [("/ugv/gps/fix", _ns(r[0]), _ublox_fix(r)) for r in ublox]
     items += [("/ugv/ground_truth", t, m) for t, m in _ground_truth(leica, frame, ext["leica_gps"][0])]
     items += [("/ugv/wheel_odom", _ns(r[0]), _odometry(r)) for r in odom]
     velodyne = session / "laser" / "velodyne" / "front"
@@ -187,7 +182,10 @@ def import_bonirob(root: str | Path, out: str | Path, *, camera: bool = True) ->
     jai = session / "camera" / "jai"
     if camera and jai.is_dir():
         items += _camera(jai)
-    items.sort(key=lambda item: item[1])
+    t0 = min(stamp for _, stamp, _ in items)
+    items += [("/tf_static", t0, _tf_static(ext, t0)),
+              ("/map/datum", t0, navsatfix_message(datum.lat, datum.lon, datum.alt, t0, "map", status=2, sigma=None))]
+    items.sort(key=lambda item: (item[1], item[0] not in ("/tf_static", "/map/datum")))
     counts: dict[str, int] = {}
     with McapWriter(out) as writer:
         for topic, stamp, msg in items:

@@ -106,7 +106,7 @@ class Ekf:
             return
         self._pairs.append((self._wo[0].copy(), np.asarray(pos, float)))
         src = np.array([a for a, _ in self._pairs])
-        if len(src) < 3 or np.ptp(src, axis=0).max() < self.init_distance_m:
+        if len(src) < 3 or np.linalg.norm(src - src[0], axis=1).max() < self.init_distance_m:
             return
         dst = np.array([b[:2] for _, b in self._pairs])
         yaw, tr = align_2d(src, dst)

@@ -25,6 +25,7 @@ from nodes.fusion.timeseries import DistanceTrigger
 from nodes.sim.gridmap import GridMapLayer
 
 MAX_ABS = 1e6   # metres: anything larger is not on a field
+CUE_OF_STREAM = {"wo": "wo", "gps": "gps", "vo": "vo", "imu": "imu", "lidar": "lidar"}
 
 
 def X(k: int) -> int:
@@ -109,6 +110,9 @@ class MultiCueEstimator:
 
     # ------------------------------------------------------------------ input
     def _push(self, stream: str, t: float, value: np.ndarray) -> bool:
+        if CUE_OF_STREAM[stream] not in self.cues:
+            self.counters[f"{stream}_ignored_cue_off"] += 1
+            return False
         reason = self.streams[stream].push(t, value)
         if reason is not None:
             self.counters[f"{stream}_{reason}"] += 1
@@ -237,7 +241,7 @@ class MultiCueEstimator:
         if len(with_gps) < 3:
             return None
         src = np.array([n.wo[:2] for n in with_gps])
-        if np.ptp(src, axis=0).max() < self.p.init_distance_m:
+        if np.linalg.norm(src - src[0], axis=1).max() < self.p.init_distance_m:
             return None
         dst = np.array([n.gps[:2] for n in with_gps])
         yaw, t = align_2d(src, dst)
