@@ -12,7 +12,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from nodes.sim.leaves import Leaf, pinnate_leaf, simple_leaf
+from nodes.sim.leaves import Leaf, pinnate_leaves, simple_leaves
 
 
 @dataclass(frozen=True)
@@ -66,50 +66,46 @@ def _check(plant: PlantInstance) -> None:
     species_look(plant.species)
 
 
-def _leaf(look: SpeciesLook, species: str, length: float, heading: float, growth: float,
-          rng: np.random.Generator) -> list[Leaf]:
+def _leaf(species: str, length: float, heading: float, growth: float, rng: np.random.Generator) -> list[Leaf]:
     """The leaf parts of one leaf of ``species`` (plant-local, before the plant's yaw)."""
     if species == "sugar_beet":
-        return [simple_leaf(length, length * rng.uniform(0.5, 0.65), "ovate", heading,
-                            rng.uniform(0.35, 0.8), 0.06, rng.uniform(0.04, 0.1), rng)]
+        return simple_leaves(length, length * rng.uniform(0.5, 0.65), "ovate", heading,
+                             rng.uniform(0.35, 0.8), 0.06, rng.uniform(0.04, 0.1), rng)
     if species == "carrot":  # feathery compound leaf; the first (cotyledon) leaves are simple
         if growth < 0.12:
-            return [simple_leaf(length, length * 0.12, "linear", heading, 0.5, 0.08, 0.08, rng, n_links=6)]
-        return pinnate_leaf(length, length * 0.42, length * rng.uniform(0.06, 0.1), heading,
-                            rng.uniform(0.3, 0.6), 0.12, 0.06, rng, pairs=int(rng.integers(3, 6)),
-                            rachis_width=max(0.0008, length * 0.025), leaflet_angle=rng.uniform(0.6, 1.0),
-                            order=2 if growth > 0.55 else 1)
+            return simple_leaves(length, length * 0.12, "linear", heading, 0.5, 0.08, 0.08, rng, n_links=6)
+        return pinnate_leaves(length, length * 0.42, length * rng.uniform(0.06, 0.1), heading,
+                              rng.uniform(0.3, 0.6), 0.12, 0.06, rng, pairs=int(rng.integers(3, 6)),
+                              rachis_width=max(0.0008, length * 0.025), leaflet_angle=rng.uniform(0.6, 1.0),
+                              order=2 if growth > 0.55 else 1)
     if species == "matricaria":  # chamomile-like weed: finely divided, twice pinnate
-        return pinnate_leaf(length, length * 0.35, length * 0.035, heading, 0.25, 0.15, 0.05, rng,
-                            pairs=int(rng.integers(4, 7)), rachis_width=length * 0.03, leaflet_angle=1.0,
-                            order=2 if growth > 0.3 else 1)
+        return pinnate_leaves(length, length * 0.35, length * 0.035, heading, 0.25, 0.15, 0.05, rng,
+                              pairs=int(rng.integers(4, 7)), rachis_width=length * 0.03, leaflet_angle=1.0,
+                              order=2 if growth > 0.3 else 1)
     if species == "capsella":  # rosette; young leaves are entire, later ones lobed
         lobes = 0 if growth < 0.3 else int(rng.integers(2, 5))
-        return [simple_leaf(length, length * rng.uniform(0.3, 0.45), "spatulate", heading,
-                            rng.uniform(0.05, 0.25), 0.08, 0.03, rng, lobes=lobes, lobe_depth=0.45)]
+        return simple_leaves(length, length * rng.uniform(0.3, 0.45), "spatulate", heading,
+                             rng.uniform(0.05, 0.25), 0.08, 0.03, rng, lobes=lobes, lobe_depth=0.45)
     if species == "galium":  # a stem with whorls of 6-8 narrow leaves at its nodes
         return _galium_shoot(length, heading, rng)
     if species == "grass":
-        return [simple_leaf(length, length * rng.uniform(0.03, 0.05), "linear", heading,
-                            rng.uniform(0.5, 1.0), 0.1, rng.uniform(0.1, 0.2), rng, n_links=12)]
+        return simple_leaves(length, length * rng.uniform(0.03, 0.05), "linear", heading,
+                             rng.uniform(0.5, 1.0), 0.1, rng.uniform(0.1, 0.2), rng, n_links=12)
     raise ValueError(f"no leaf model for species {species!r}")
 
 
 def _galium_shoot(leaf_len: float, heading: float, rng: np.random.Generator) -> list[Leaf]:
     """A Galium shoot: a thin stem chain with a whorl of narrow leaves at each node."""
     nodes = int(rng.integers(2, 4))
-    stem_len = leaf_len * 1.1 * nodes
-    stem = simple_leaf(stem_len, max(0.0008, leaf_len * 0.1), "linear", heading, 0.3, 0.15, 0.05, rng,
-                       n_links=nodes * 2)
-    parts = [stem]
+    stem = simple_leaves(leaf_len * 1.1 * nodes, max(0.0008, leaf_len * 0.1), "linear", heading, 0.3, 0.15,
+                         0.05, rng, n_links=nodes * 2)
+    parts = list(stem)
     for k in range(1, nodes + 1):
-        origin = stem.chain[2 * k]
         count = int(rng.integers(6, 9))
-        start = rng.uniform(0.0, 2.0 * np.pi)
         size = leaf_len * (1.0 - 0.3 * (k - 1) / nodes)
-        for i in range(count):
-            parts.append(simple_leaf(size, size * 0.28, "lanceolate", start + 2.0 * np.pi * i / count,
-                                     0.2, 0.05, 0.05, rng, n_links=5, origin=origin))
+        headings = rng.uniform(0.0, 2.0 * np.pi) + 2.0 * np.pi * np.arange(count) / count
+        parts += simple_leaves(np.full(count, size), size * 0.28, "lanceolate", headings, 0.2, 0.05, 0.05, rng,
+                               n_links=5, origin=np.repeat(stem[0].chain[2 * k][None], count, axis=0))
     return parts
 
 
@@ -133,7 +129,7 @@ def plant_leaves(plant: PlantInstance) -> tuple[Leaf, ...]:
         # outer (older) layers are longer; inner layers rotated by the golden angle
         size = base_len * (1.0 - 0.22 * layer) * rng.uniform(0.85, 1.15)
         heading = 2.0 * np.pi * (i % per_layer) / per_layer + layer * golden + rng.normal(0.0, 0.2)
-        parts += _leaf(look, plant.species, size, heading, g, rng)
+        parts += _leaf(plant.species, size, heading, g, rng)
     c, s = np.cos(plant.yaw), np.sin(plant.yaw)
     rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     offset = np.array([plant.x, plant.y, 0.0])

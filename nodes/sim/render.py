@@ -16,7 +16,7 @@ import numpy as np
 from scipy import ndimage
 
 from nodes.sim.plants import PlantInstance, plant_leaves, plant_radius, plant_reflectance
-from nodes.sim.soil import SoilLook, clod_shading, soil_reflectance
+from nodes.sim.soil import SoilLook, clod_shading, soil_reflectance, upsample
 
 SOIL, CROP, WEED = 0, 1, 2
 _STEP = 4  # soil model resolution: every 4th pixel, bilinearly upsampled
@@ -211,10 +211,14 @@ class _PackedPlant:
 @lru_cache(maxsize=4096)
 def _packed(plant: PlantInstance) -> _PackedPlant:
     parts = plant_leaves(plant)
-    keys = np.stack([np.stack([p.chain[0], p.chain[len(p.chain) // 2], p.chain[-1]]) for p in parts])
+    chains = np.concatenate([p.chain for p in parts])
+    lengths = np.array([len(p.chain) for p in parts])
+    first = np.cumsum(lengths) - lengths
+    keys = np.stack([chains[first], chains[first + lengths // 2], chains[first + lengths - 1]], axis=1)
+    half = np.maximum.reduceat(np.concatenate([p.half_width for p in parts]), first)
     rng = np.random.default_rng([int(plant.seed) & 0xFFFFFFFF, 13])
     return _PackedPlant(np.concatenate([p.outline for p in parts]), np.array([len(p.outline) for p in parts]),
-                        keys, np.array([p.half_width.max() for p in parts]), rng.uniform(0.85, 1.15, len(parts)))
+                        keys, half, rng.uniform(0.85, 1.15, len(parts)))
 
 
 @dataclass
@@ -264,24 +268,6 @@ def _paint(plants: list[PlantInstance], proj: _Camera | _Ortho) -> _Painted:
     labels.ravel()[pix] = np.where(crop, CROP, WEED)
     height.ravel()[pix] = z
     return _Painted(labels, height, pix, plant_of[part], shade.astype(np.float32))
-
-
-def _upsample(coarse: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """Bilinear upsampling of a 2D grid sampled at every ``_STEP``-th pixel to ``shape``."""
-    h, w = shape
-    hc, wc = coarse.shape
-    rows = np.empty(((hc - 1) * _STEP, wc), np.float32)
-    for j in range(_STEP):
-        f = np.float32(j / _STEP)
-        np.multiply(coarse[:-1], 1 - f, out=rows[j::_STEP])
-        rows[j::_STEP] += f * coarse[1:]
-    rows = rows[:h]
-    out = np.empty((h, (wc - 1) * _STEP), np.float32)
-    for j in range(_STEP):
-        f = np.float32(j / _STEP)
-        np.multiply(rows[:, :-1], 1 - f, out=out[:, j::_STEP])
-        out[:, j::_STEP] += f * rows[:, 1:]
-    return out[:, :w]
 
 
 def _soft_shadow(labels: np.ndarray, height: np.ndarray, proj: _Camera | _Ortho, light: Light,
@@ -353,7 +339,7 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     nir = np.empty(shape, np.uint8)
     for ch in range(4):
         gain, offset = response.gain[ch], response.offset[ch]
-        img = _upsample((offset + gain * refl[..., ch] * lit_band[ch]).astype(np.float32), shape)
+        img = upsample((offset + gain * refl[..., ch] * lit_band[ch]).astype(np.float32), shape, _STEP)
         img.ravel()[painted.pix] = offset + gain * table[painted.owner, ch] * veg_irr
         if response.noise_std > 0:
             # uniform bytes (std 73.9): after the 3x3 blur the grain is close to Gaussian

@@ -34,16 +34,49 @@ class SoilLook:
             raise ValueError(f"SoilLook.stone_fraction must be in [0, 0.5), got {self.stone_fraction}")
 
 
+def upsample(coarse: np.ndarray, shape: tuple[int, int], step: int) -> np.ndarray:
+    """Bilinear upsampling of a 2D grid sampled at every ``step``-th row/column to ``shape`` (float32).
+
+    ``coarse`` must cover the target: (hc - 1) * step >= shape[0] - 1, likewise for columns.
+    """
+    h, w = shape
+    hc, wc = coarse.shape
+    if (hc - 1) * step < h - 1 or (wc - 1) * step < w - 1 or hc < 2 or wc < 2:
+        raise ValueError(f"upsample: a {hc}x{wc} grid at step {step} does not cover {h}x{w}")
+    rows = np.empty(((hc - 1) * step, wc), np.float32)
+    for j in range(step):
+        f = np.float32(j / step)
+        np.multiply(coarse[:-1], 1 - f, out=rows[j::step])
+        rows[j::step] += f * coarse[1:]
+    rows = rows[:h]
+    out = np.empty((h, (wc - 1) * step), np.float32)
+    for j in range(step):
+        f = np.float32(j / step)
+        np.multiply(rows[:, :-1], 1 - f, out=out[:, j::step])
+        out[:, j::step] += f * rows[:, 1:]
+    return out[:, :w]
+
+
+def _large_scale(x: np.ndarray, y: np.ndarray, seed: int, field_seed: int, scale: float, octaves: int
+                 ) -> np.ndarray:
+    """A smooth noise field; on big 2D grids evaluated every 4th sample and interpolated (same look)."""
+    if x.ndim == 2 and min(x.shape) > 16:
+        sub = fractal_noise(x[::4, ::4], y[::4, ::4], seed=seed + field_seed, scale=scale, octaves=octaves)
+        pad = np.pad(sub, ((0, 1), (0, 1)), mode="edge")  # so the grid covers the last rows/cols
+        return upsample(pad.astype(np.float32), x.shape, 4)
+    return fractal_noise(x, y, seed=seed + field_seed, scale=scale, octaves=octaves)
+
+
 def soil_reflectance(x: np.ndarray, y: np.ndarray, *, seed: int, look: SoilLook) -> np.ndarray:
     """Soil reflectance (..., 4) in R, G, B, NIR at map coordinates ``(x, y)``.
 
     Two textures blended by noise, darkened by a noise moisture field (water absorbs more in
     the visible than in NIR), with pebbles where a high-frequency noise exceeds a threshold.
     """
-    blend = 0.5 + 0.5 * fractal_noise(x, y, seed=seed, scale=0.25, octaves=2) * 1.8
+    blend = 0.5 + 0.5 * _large_scale(x, y, seed, 0, 0.25, 2) * 1.8
     blend = np.clip(blend, 0.0, 1.0)[..., None]
     refl = np.asarray(look.dark) * (1.0 - blend) + np.asarray(look.light) * blend
-    wet = np.clip(look.moisture + 0.6 * fractal_noise(x, y, seed=seed + 1, scale=0.6, octaves=1), 0.0, 1.0)
+    wet = np.clip(look.moisture + 0.6 * _large_scale(x, y, seed, 1, 0.6, 1), 0.0, 1.0)
     refl = refl * (1.0 - wet[..., None] * np.array([0.45, 0.45, 0.45, 0.3]))
     if look.stone_fraction > 0.0:
         pebble = fractal_noise(x, y, seed=seed + 2, scale=0.006, octaves=1)
