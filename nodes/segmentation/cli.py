@@ -55,7 +55,7 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mix", nargs="+", type=float, help="sampling weight of each --data folder (default: equal)")
     p.add_argument("--limit", nargs="+", type=int,
                    help="use at most N images of each --data folder (chosen with --seed; 0 = all)")
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: fastest on a busy machine)")
     _add_selection(p)
 
 

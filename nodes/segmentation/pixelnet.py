@@ -58,6 +58,13 @@ class PixelNet(nn.Module):
         if pad_h or pad_w:
             x = F.pad(x, (0, pad_w, 0, pad_h), mode="replicate")
         out = F.avg_pool2d(x, self.out_stride) if self.out_stride > 1 else x
+        logits = self.forward_pooled(out)
+        s = self.out_stride
+        return logits[..., : -(-height // s), : -(-width // s)]
+
+    def forward_pooled(self, out: torch.Tensor) -> torch.Tensor:
+        """Logits for an input already average-pooled by ``out_stride`` (sides multiples of
+        ``multiple / out_stride``); training runs on such pre-pooled images."""
         step = self.factor // self.out_stride
         h = F.avg_pool2d(out, step) if step > 1 else out
         skips = []
@@ -69,6 +76,4 @@ class PixelNet(nn.Module):
         coarse = self.classify(h)
         if step > 1:
             coarse = F.interpolate(coarse, scale_factor=step, mode="bilinear", align_corners=False)
-        logits = coarse + self.refine(torch.cat([coarse, out], dim=1))
-        s = self.out_stride
-        return logits[..., : -(-height // s), : -(-width // s)]
+        return coarse + self.refine(torch.cat([coarse, out], dim=1))

@@ -38,7 +38,7 @@ class TrainConfig:
     seed: int = 0
     width: int = 16
     factor: int = 8
-    threads: int = 2
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if self.kind not in ("pixel", "blob"):
@@ -73,6 +73,20 @@ class CropSampler:
             labs.append(lab)
         x = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).float().div_(255.0)
         return x, torch.from_numpy(np.stack(labs)).long()
+
+
+def downscale(samples: list[Sample], factor: int) -> list[Sample]:
+    """Samples with images average-pooled by ``factor`` (float32) and labels taken at block centres."""
+    if factor == 1:
+        return samples
+    out = []
+    for smp in samples:
+        h, w = (smp.image.shape[0] // factor) * factor, (smp.image.shape[1] // factor) * factor
+        img = smp.image[:h, :w].astype(np.float32)
+        img = img.reshape(h // factor, factor, w // factor, factor, -1).mean(axis=(1, 3))
+        lab = smp.labels[factor // 2:h:factor, factor // 2:w:factor]
+        out.append(Sample(smp.name, img, np.ascontiguousarray(lab), smp.layout))
+    return out
 
 
 def class_weights(sources: list[list[Sample]], n: int = 3) -> torch.Tensor:
@@ -113,15 +127,15 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     """Train a ``PixelNet`` on random crops; returns the segmenter (eval mode)."""
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
-    sampler = CropSampler(sources, mix, np.random.default_rng(cfg.seed))
     net = PixelNet(len(check_layout(cfg.layout)), width=cfg.width, factor=cfg.factor).train()
+    s = net.out_stride
+    sampler = CropSampler([downscale(src, s) for src in sources], mix, np.random.default_rng(cfg.seed))
     weight = class_weights(sources)
+    size = cfg.crop // net.multiple * net.multiple // s
 
     def loss_fn() -> torch.Tensor:
-        x, y = sampler.batch(cfg.batch, cfg.crop)
-        logits = net(x)
-        s = net.out_stride
-        return F.cross_entropy(logits, _subsample(y, s, s // 2, logits.shape[-2:]), weight=weight)
+        x, y = sampler.batch(cfg.batch, size)
+        return F.cross_entropy(net.forward_pooled(x), y, weight=weight)
 
     _fit(list(net.parameters()), loss_fn, cfg, checkpoint, lambda: {"state": net.state_dict()}, report)
     return PixelSegmenter(net.eval(), cfg.layout)
@@ -143,19 +157,17 @@ def train_blob(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     params = params or BlobParams()
     channels = len(check_layout(cfg.layout))
     s_net, c_net = snet(channels), cnet(channels)
-    sampler = CropSampler(sources, mix, np.random.default_rng(cfg.seed))
+    rng = np.random.default_rng(cfg.seed)
+    s_sampler = CropSampler([downscale(src, params.snet_factor) for src in sources], mix, rng)
+    c_sampler = CropSampler([downscale(src, params.cnet_factor) for src in sources], mix, rng)
     w3 = class_weights(sources)
     w2 = torch.tensor([1.0, float(w3[1:].mean())])
-    s_crop = (s_net.patch_size + 63) * params.snet_factor
-    c_crop = (c_net.patch_size + 24 * c_net.stride) * params.cnet_factor
-
-    def pooled(n: int, size: int, factor: int) -> tuple[torch.Tensor, torch.Tensor]:
-        x, y = sampler.batch(n, size)
-        return F.avg_pool2d(x, factor), _subsample(y, factor, factor // 2, (size // factor,) * 2)
+    s_crop = s_net.patch_size + 63
+    c_crop = c_net.patch_size + 23 * c_net.stride
 
     def loss_fn() -> torch.Tensor:
-        xs, ys = pooled(cfg.batch, s_crop, params.snet_factor)
-        xc, yc = pooled(cfg.batch, c_crop, params.cnet_factor)
+        xs, ys = s_sampler.batch(cfg.batch, s_crop)
+        xc, yc = c_sampler.batch(cfg.batch, c_crop)
         return _patch_loss(s_net, xs, (ys > 0).long(), w2) + _patch_loss(c_net, xc, yc, w3)
 
     s_net.train()
