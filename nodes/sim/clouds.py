@@ -213,3 +213,29 @@ def read_ply(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"{path}: the cloud has no colours")
     rgb = np.clip(np.round(np.asarray(cloud.colors) * 255.0), 0, 255).astype(np.uint8)
     return xyz, rgb
+
+
+def measure(repeats: int = 3) -> dict[str, float]:
+    """Time and size of a 12 x 12 m UAV cloud (15 m altitude) and a 4 x 2.4 m UGV cloud."""
+    import time
+
+    world = Field()
+    uav_t, ugv_t, uav_n, ugv_n = [], [], [], []
+    for k in range(repeats):
+        x0 = 20.0 + 13.0 * k
+        start = time.perf_counter()
+        uav = uav_cloud(world, (x0, x0 + 12.0, 8.0, 20.0), seed=k)
+        uav_t.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        ugv = ugv_cloud(world, (x0 + 4.0, x0 + 8.0, 12.8, 15.2), seed=k)
+        ugv_t.append(time.perf_counter() - start)
+        uav_n.append(len(uav.xyz))
+        ugv_n.append(len(ugv.xyz))
+    return {"repeats": repeats, "uav_s_p50": float(np.median(uav_t)), "uav_points": float(np.median(uav_n)),
+            "ugv_s_p50": float(np.median(ugv_t)), "ugv_points": float(np.median(ugv_n))}
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(measure()))

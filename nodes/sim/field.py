@@ -166,10 +166,9 @@ class PlantArrays:
 
     def to_instances(self) -> list[PlantInstance]:
         """The plants as ``PlantInstance`` objects."""
-        return [PlantInstance(SPECIES[s], float(x), float(y), float(g), float(w), int(k), bool(c))
-                for s, x, y, g, w, k, c in zip(self.species.tolist(), self.x.tolist(), self.y.tolist(),
-                                               self.growth.tolist(), self.yaw.tolist(),
-                                               self.seed.tolist(), self.is_crop.tolist(), strict=True)]
+        names = [SPECIES[s] for s in self.species.tolist()]
+        return list(map(PlantInstance, names, self.x.tolist(), self.y.tolist(), self.growth.tolist(),
+                        self.yaw.tolist(), self.seed.tolist(), self.is_crop.tolist()))
 
 
 def _rect_check(xmin: float, xmax: float, ymin: float, ymax: float) -> None:

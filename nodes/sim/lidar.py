@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cache
 from typing import Protocol
+from weakref import WeakKeyDictionary
 
 import numpy as np
 
@@ -130,13 +131,47 @@ def canopy_ellipsoids(plants: PlantArrays) -> tuple[np.ndarray, np.ndarray]:
     return a, np.maximum(c, 0.002)
 
 
-def _bilinear(grid: np.ndarray, x0: float, y0: float, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    fx = np.clip((x - x0) / _GRID_M, 0.0, grid.shape[0] - 1.000001)
-    fy = np.clip((y - y0) / _GRID_M, 0.0, grid.shape[1] - 1.000001)
-    i, j = fx.astype(np.int64), fy.astype(np.int64)
-    u, v = fx - i, fy - j
-    return ((1 - u) * (1 - v) * grid[i, j] + u * (1 - v) * grid[i + 1, j]
-            + (1 - u) * v * grid[i, j + 1] + u * v * grid[i + 1, j + 1])
+@dataclass(frozen=True)
+class _TerrainGrid:
+    """``world.height`` sampled every ``_GRID_M`` from (x0, y0), for marching."""
+
+    z: np.ndarray
+    x0: float
+    y0: float
+
+    def _cell(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
+        fx = np.clip((x - self.x0) / _GRID_M, 0.0, self.z.shape[0] - 1.000001)
+        fy = np.clip((y - self.y0) / _GRID_M, 0.0, self.z.shape[1] - 1.000001)
+        i, j = fx.astype(np.int64), fy.astype(np.int64)
+        z = self.z
+        return fx - i, fy - j, z[i, j], z[i + 1, j], z[i, j + 1], z[i + 1, j + 1]
+
+    def at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Bilinear height."""
+        u, v, z00, z10, z01, z11 = self._cell(x, y)
+        return (1 - u) * (1 - v) * z00 + u * (1 - v) * z10 + (1 - u) * v * z01 + u * v * z11
+
+    def slope(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(dz/dx, dz/dy) of the bilinear surface."""
+        u, v, z00, z10, z01, z11 = self._cell(x, y)
+        return ((1 - v) * (z10 - z00) + v * (z11 - z01)) / _GRID_M, ((1 - u) * (z01 - z00) + u * (z11 - z10)) / _GRID_M
+
+
+_GRIDS: WeakKeyDictionary = WeakKeyDictionary()
+
+
+def _terrain_grid(world: LidarWorld, origin: np.ndarray, max_range: float) -> _TerrainGrid:
+    """The marching grid around ``origin`` (reused while the sensor stays in the same cell)."""
+    n = int(np.ceil(max_range / _GRID_M)) + 3
+    x0 = (np.floor(origin[0] / _GRID_M) - n) * _GRID_M
+    y0 = (np.floor(origin[1] / _GRID_M) - n) * _GRID_M
+    cached = _GRIDS.get(world)
+    if cached is not None and (cached.x0, cached.y0, cached.z.shape[0]) == (x0, y0, 2 * n + 2):
+        return cached
+    gx, gy = np.meshgrid(x0 + _GRID_M * np.arange(2 * n + 2), y0 + _GRID_M * np.arange(2 * n + 2), indexing="ij")
+    grid = _TerrainGrid(world.height(gx, gy), float(x0), float(y0))
+    _GRIDS[world] = grid
+    return grid
 
 
 def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_range: float) -> np.ndarray:
@@ -149,14 +184,8 @@ def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_ra
     horiz = np.hypot(dirs[:, 0], dirs[:, 1])
     if np.any(horiz < 0.5):
         raise ValueError("LiDAR rays steeper than 60 deg from the horizontal are not supported")
-    n = int(np.ceil(max_range / _GRID_M)) + 2
-    x0, y0 = origin[0] - n * _GRID_M, origin[1] - n * _GRID_M
-    gx, gy = np.meshgrid(x0 + _GRID_M * np.arange(2 * n + 1), y0 + _GRID_M * np.arange(2 * n + 1), indexing="ij")
-    grid = world.height(gx, gy)
-
-    def ground(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return _bilinear(grid, x0, y0, x, y)
-
+    grid = _terrain_grid(world, origin, max_range)
+    ground = grid.at
     az = np.arctan2(dirs[:, 1], dirs[:, 0])
     bins = np.round((az + np.pi) / (2 * np.pi) * _AZ_BINS).astype(np.int64) % _AZ_BINS
     n_s = int(np.ceil(max_range / _PROFILE_STEP_M)) + 1
@@ -167,7 +196,7 @@ def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_ra
     profiles[used] = ground(origin[0] + np.cos(phi_u)[:, None] * s, origin[1] + np.sin(phi_u)[:, None] * s)
     # A ray can only cross the terrain while it is inside the band of terrain heights [zlo, zhi].
     slope = dirs[:, 2] / horiz
-    zlo, zhi = float(grid.min()) - 0.05, float(grid.max()) + 0.05
+    zlo, zhi = float(grid.z.min()) - 0.05, float(grid.z.max()) + 0.05
     with np.errstate(divide="ignore"):
         s_cap = np.where(slope > 0, (zhi - origin[2]) / slope,
                          np.where(slope < 0, (origin[2] - zlo) / -slope, np.inf))
@@ -189,11 +218,9 @@ def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_ra
         up = p[:, 2] > ground(p[:, 0], p[:, 1])
         lo, hi = np.where(up, mid, lo), np.where(up, hi, mid)
     t = 0.5 * (lo + hi)
-    h = 1e-2
     for _ in range(_NEWTON):  # exact terrain; slope from the grid (only affects convergence speed)
         p = origin + t[:, None] * d
-        gxs = (ground(p[:, 0] + h, p[:, 1]) - ground(p[:, 0] - h, p[:, 1])) / (2 * h)
-        gys = (ground(p[:, 0], p[:, 1] + h) - ground(p[:, 0], p[:, 1] - h)) / (2 * h)
+        gxs, gys = grid.slope(p[:, 0], p[:, 1])
         resid = p[:, 2] - world.height(p[:, 0], p[:, 1])
         rate = d[:, 2] - gxs * d[:, 0] - gys * d[:, 1]
         t = t - resid / np.where(np.abs(rate) < 1e-6, -1e-6, rate)
@@ -290,3 +317,31 @@ def scan(world: LidarWorld, map_from_sensor: np.ndarray, model: LidarModel | Non
          seed: int = 0) -> np.ndarray:
     """Nx3 float32 points of one revolution in the sensor frame (see ``cast``)."""
     return cast(world, map_from_sensor, model, seed).points
+
+
+def measure(scans: int = 10) -> dict[str, float]:
+    """Time and size of scans from a rover-mounted sensor driving along a sugar beet row."""
+    import time
+
+    from nodes.sim.field import Field, FieldConfig
+
+    world = Field(FieldConfig(seed=0, size_m=(100.0, 60.0), relief_m=2.0))
+    times, counts, plants = [], [], []
+    y = float(world.rows[60]) + 0.25
+    for k in range(scans + 1):
+        x = 30.0 + 0.1 * k
+        pose = pose_matrix(x, y, float(world.height(x, y)) + 1.0, 0.01, -0.02, 0.0)
+        start = time.perf_counter()
+        result = cast(world, pose, seed=k)
+        if k:  # the first scan also builds the species canopy tables and the terrain grid
+            times.append(time.perf_counter() - start)
+            counts.append(len(result.points))
+            plants.append(int(np.sum(result.kind == PLANT)))
+    return {"scans": scans, "scan_s_p50": float(np.median(times)), "scan_s_max": float(np.max(times)),
+            "points_p50": float(np.median(counts)), "plant_points_p50": float(np.median(plants))}
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(measure()))
