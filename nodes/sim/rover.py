@@ -261,11 +261,13 @@ class Rover:
         c, s = self.config, self.state
         target_v = _clamp(speed_cmd, c.max_speed_m_s)
         target_d = _clamp(steer_cmd, c.max_steer_rad)
+        previous_speed = s.speed
         s.speed += _clamp(target_v - s.speed, c.max_accel_m_s2 * dt)
         s.steer += _clamp(target_d - s.steer, c.max_steer_rate_rad_s * dt)
         s.yaw_rate = s.speed * math.tan(s.steer) / c.wheelbase_m
         mid_yaw = s.yaw + 0.5 * s.yaw_rate * dt
-        horizontal = s.speed * dt * math.cos(s.pitch)       # surface distance projected on the map plane
+        # trapezoidal surface distance, projected on the map plane
+        horizontal = 0.5 * (previous_speed + s.speed) * dt * math.cos(s.pitch)
         s.x += horizontal * math.cos(mid_yaw)
         s.y += horizontal * math.sin(mid_yaw)
         yaw = s.yaw + s.yaw_rate * dt

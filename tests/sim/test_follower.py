@@ -1,0 +1,70 @@
+"""Pure pursuit: converges to a row from an offset, forwards and backwards, and stops at cusps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nodes.sim.follower import FollowerConfig, PurePursuit, pure_pursuit_steer
+from nodes.sim.patterns import Segment, _line
+from nodes.sim.rover import FlatTerrain, Rover
+
+
+def row(direction: int, y: float = 0.0) -> list[Segment]:
+    start, end = (0.0, 40.0) if direction > 0 else (40.0, 0.0)
+    return [Segment(_line(np.array([start, y]), np.array([end, y])), direction, 0.8, 0)]
+
+
+@pytest.mark.parametrize("direction", [1, -1])
+def test_converges_to_the_row_from_an_offset(direction: int) -> None:
+    start_x = 0.0 if direction > 0 else 40.0
+    rover = Rover(FlatTerrain(), x=start_x, y=0.6, yaw=np.radians(8))
+    follower = PurePursuit(row(direction))
+    errors, travelled = [], []
+    while not follower.done:
+        s = rover.state
+        c = follower.command(s.x, s.y, s.yaw)
+        errors.append(abs(s.y))
+        travelled.append(abs(s.x - start_x))
+        rover.step(0.05, c.speed, c.steer)
+    errors, travelled = np.array(errors), np.array(travelled)
+    assert abs(rover.state.speed) < 0.3                     # it ramped down before the end
+    for _ in range(40):
+        rover.step(0.05, 0.0, 0.0)
+    assert np.max(errors[travelled > 10.0]) < 0.02         # within 2 cm after 10 m
+    assert np.max(errors[travelled > 20.0]) < 0.002
+    assert np.max(errors) < 0.7                             # no overshoot beyond the initial offset
+    assert abs(rover.state.x - (40.0 if direction > 0 else 0.0)) < 0.15   # stopped on the end point
+
+
+def test_slows_down_before_a_cusp_and_reverses() -> None:
+    route = [Segment(_line(np.array([0.0, 0.0]), np.array([10.0, 0.0])), 1, 0.8, 0),
+             Segment(_line(np.array([10.0, 0.0]), np.array([0.0, 0.0])), -1, 0.8, None)]
+    follower = PurePursuit(route)
+    assert follower.command(5.0, 0.0, 0.0).speed == pytest.approx(0.8)
+    near_end = follower.command(9.8, 0.0, 0.0)
+    assert 0.0 < near_end.speed < 0.4
+    past = follower.command(10.02, 0.0, 0.0)
+    assert past.segment == 1 and past.speed < 0
+    for x in np.arange(9.5, -0.1, -0.5):          # back along the second segment to its end
+        last = follower.command(float(x), 0.0, 0.0)
+    assert last.done and last.speed == 0.0
+
+
+def test_steering_formula_matches_the_arc_geometry() -> None:
+    wheelbase = 1.4
+    # a point on a circle of radius R through the origin tangent to +x: curvature 1/R
+    radius, angle = 5.0, 0.4
+    dx, dy = radius * np.sin(angle), radius * (1 - np.cos(angle))
+    assert pure_pursuit_steer(dx, dy, wheelbase) == pytest.approx(np.arctan(wheelbase / radius), rel=1e-12)
+    assert pure_pursuit_steer(0.0, 0.0, wheelbase) == 0.0
+
+
+def test_bad_inputs_raise() -> None:
+    with pytest.raises(ValueError, match="at least one segment"):
+        PurePursuit([])
+    follower = PurePursuit(row(1))
+    with pytest.raises(ValueError, match="non-finite"):
+        follower.command(float("nan"), 0.0, 0.0)
+    with pytest.raises(ValueError, match="lookahead_m"):
+        FollowerConfig(lookahead_m=0.0)
