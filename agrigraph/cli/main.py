@@ -14,6 +14,7 @@ COMMAND_MODULES = (
     "nodes.fusion.cli",
     "nodes.sim.synth_cli",
     "nodes.sim.cli",
+    "drivers.can.cli",
 )
 
 

@@ -60,7 +60,7 @@ class Client:
         self.can = open_bus("udp_multicast", UDP_MULTICAST_GROUP, port=UDP_MULTICAST_PORT)
         self.logger = can.Logger(str(log_path))
         self.notifier = can.Notifier(self.can, [self.logger], timeout=0.05)
-        self.commands: list[tuple[int, float, float]] = []
+        self.commands: list[tuple[int, int, float, float]] = []  # (monotonic ns, wall ns, v, w)
 
     def _sink(self, store: list) -> Any:
         def on_sample(sample: Any) -> None:
@@ -69,14 +69,15 @@ class Client:
                 store.append((now, msgs.deserialize(sample.data, sample.typename)))
         return on_sample
 
-    def send(self, v: float, w: float) -> int:
+    def send(self, v: float, w: float) -> tuple[int, int]:
+        """Publish one cmd_vel; returns (monotonic ns, wall ns) of the publish."""
         now = time.time_ns()
         msg = msgs.new("geometry_msgs/msg/TwistStamped", header=msgs.header(now, "base_link"))
         msg.twist.linear.x, msg.twist.angular.z = v, w
         stamp = time.monotonic_ns()
         self.cmd.publish(msg, now)
-        self.commands.append((stamp, v, w))
-        return stamp
+        self.commands.append((stamp, now, v, w))
+        return stamp, now
 
     def drive(self, seconds: float, v: float, w: float) -> None:
         end = time.monotonic() + seconds
@@ -84,28 +85,28 @@ class Client:
             self.send(v, w)
             time.sleep(0.05)
 
-    def latency_trials(self, trials: int) -> list[float]:
+    def latency_trials(self, trials: int) -> list[dict[str, Any]]:
         """Step the speed 0.2 <-> 0.3 m/s; time from cmd_vel to the first odometry showing the change."""
-        latencies = []
+        results = []
         v = 0.2
         self.drive(1.0, v, 0.0)
         for _ in range(trials):
             with self.lock:
                 before = self.odom[-1][1].twist.twist.linear.x
             target = 0.3 if v == 0.2 else 0.2
-            t0 = self.send(target, 0.0)
+            t0, wall = self.send(target, 0.0)
             seen = None
             deadline = time.monotonic() + 0.4
-            while time.monotonic() < deadline:
+            while time.monotonic() < deadline:  # keep commanding at 20 Hz while waiting
                 time.sleep(0.05 - (time.monotonic_ns() - t0) / 1e9 % 0.05)
                 with self.lock:
                     seen = seen or next((t for t, m in self.odom if t > t0 and
                                          (m.twist.twist.linear.x - before) * (target - v) > 0.002), None)
                 self.send(target, 0.0)
-            if seen is not None:
-                latencies.append((seen - t0) / 1e6)
+            results.append({"wall_ns": wall, "from": v, "to": target,
+                            "latency_ms": None if seen is None else (seen - t0) / 1e6})
             v = target
-        return latencies
+        return results
 
     def wait_for_odometry(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -135,8 +136,8 @@ def client_main(out: Path, log_path: Path, drive_s: float, trials: int) -> None:
         phases = {"start": time.monotonic_ns()}
         client.drive(drive_s, 0.6, 0.1)
         phases["latency"] = time.monotonic_ns()
-        latencies = client.latency_trials(trials)
-        print(f"latency trials: {latencies}", flush=True)
+        steps = client.latency_trials(trials)
+        print(f"latency trials [ms]: {[s['latency_ms'] for s in steps]}", flush=True)
         phases["inject"] = time.monotonic_ns()
         for frame in _bad_frames().values():
             for _ in range(INJECT):
@@ -153,7 +154,7 @@ def client_main(out: Path, log_path: Path, drive_s: float, trials: int) -> None:
                      m.twist.twist.angular.z) for t, m in client.odom]
             truth = [(t, m.pose.position.x, m.pose.position.y) for t, m in client.truth]
         out.write_text(json.dumps({"odom": odom, "truth": truth, "commands": client.commands,
-                                   "latency_ms": latencies, "counters": counters, "phases": phases,
+                                   "steps": steps, "counters": counters, "phases": phases,
                                    "injected": dict.fromkeys(_bad_frames(), INJECT)}))
     finally:
         client.close()

@@ -44,8 +44,10 @@ class FrameProtection:
         self.checksum_signal = checksum_signal
         self.counter_modulo = 1 << message.get_signal_by_name(counter_signal).length
         raw_zero = {s.name: 0 for s in message.signals}
-        mask = message.encode({**raw_zero, checksum_signal: 0xFF}, scaling=False, strict=False)
-        self._keep = bytes(~b & 0xFF for b in mask)
+        # payload bits of each checksum value alone: sealing ORs one in instead of encoding twice
+        self._placed = [message.encode({**raw_zero, checksum_signal: crc}, scaling=False, strict=False)
+                        for crc in range(256)]
+        self._keep = bytes(~b & 0xFF for b in self._placed[0xFF])
         self._id_bytes = message.frame_id.to_bytes(4, "little")[: 4 if message.is_extended_frame else 2]
 
     def checksum(self, data: bytes) -> int:
@@ -57,7 +59,8 @@ class FrameProtection:
         """Encode ``values`` (physical, range-checked) with ``counter`` and the matching checksum."""
         values = {**values, self.counter_signal: counter % self.counter_modulo, self.checksum_signal: 0}
         data = self.message.encode(values, strict=True)
-        return self.message.encode({**values, self.checksum_signal: self.checksum(data)}, strict=True)
+        placed = self._placed[self.checksum(data)]
+        return bytes(a | b for a, b in zip(data, placed, strict=True))
 
     def verify(self, data: bytes, decoded: dict[str, float]) -> bool:
         """True when the checksum signal of a received payload matches."""

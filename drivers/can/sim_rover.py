@@ -17,6 +17,7 @@ import can
 from cantools.database.can import Database, Message
 
 from drivers.can.integrity import CounterTracker, FrameProtection
+from drivers.can.schedule import next_due
 
 PROTECTED = ("MotionCommand", "EStopCommand", "SystemStatus", "MotionFeedback", "OdometryFeedback")
 FEEDBACK = ("MotionFeedback", "WheelSpeedFeedback", "SteeringFeedback", "OdometryFeedback",
@@ -145,8 +146,9 @@ class RoverCanEndpoint:
             self.last_step_ns = now_ns
         frames = []
         for name, message in self.messages.items():
-            if now_ns >= self.next_due.get(name, 0):
-                self.next_due[name] = now_ns + int(message.cycle_time * 1e6)
+            due = self.next_due.get(name)
+            if due is None or now_ns >= due:
+                self.next_due[name] = next_due(due, now_ns, int(message.cycle_time * 1e6))
                 frames.append(self._frame(name, now_ns))
         return frames
 

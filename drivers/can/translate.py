@@ -19,6 +19,7 @@ from drivers.can.dbc import FrameIndex
 from drivers.can.integrity import CounterTracker
 from drivers.can.mapping import DiagnosticSpec, InputSpec, Mapping, OutputSpec, SignalRef, Source
 from drivers.can.msgfields import coerce, get_path, set_path
+from drivers.can.schedule import next_due
 
 CountFn = Callable[[str], None]
 
@@ -219,6 +220,9 @@ class CommandEncoder:
             self.count("bad_command")
             return None
         self.held[port] = (values, now_ns)
+        message = self.mapping.message(spec.message)
+        if message.cycle_time:  # the periodic resend restarts one cycle after this event
+            self.next_due[port] = now_ns + int(message.cycle_time * 1e6)
         if self.stale.get(port):
             self.stale[port] = False
             self.count("watchdog_recovered")
@@ -229,8 +233,10 @@ class CommandEncoder:
         frames = []
         for port, spec in self.mapping.inputs.items():
             message = self.mapping.message(spec.message)
-            if not message.cycle_time or now_ns < self.next_due.get(port, 0):
+            due = self.next_due.get(port)
+            if not message.cycle_time or (due is not None and now_ns < due):
                 continue
+            self.next_due[port] = next_due(due, now_ns, int(message.cycle_time * 1e6))
             held = self.held.get(port)
             if spec.watchdog_s is not None and (held is None or now_ns - held[1] > spec.watchdog_s * 1e9):
                 if held is not None and not self.stale.get(port):
@@ -269,8 +275,6 @@ class CommandEncoder:
             counter = self.rolling.get(spec.message, -1) + 1
             self.rolling[spec.message] = counter % protection.counter_modulo
             data = protection.seal(values, counter)
-        if message.cycle_time:
-            self.next_due[spec.port] = now_ns + int(message.cycle_time * 1e6)
         self.count("frames_encoded")
         return can.Message(arbitration_id=message.frame_id, is_extended_id=message.is_extended_frame,
                            data=data, timestamp=now_ns / 1e9)

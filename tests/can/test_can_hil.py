@@ -50,7 +50,8 @@ def test_commands_move_the_rover_and_odometry_matches_ground_truth(hil):
     assert math.hypot(truth_x, truth_y) > 1.0  # it really drove
     _, _, x, y, *_ = hil["odom"][-1]
     assert (x, y) == pytest.approx((truth_x, truth_y), abs=0.03)
-    assert len(hil["latency_ms"]) == TRIALS and min(hil["latency_ms"]) > 0
+    latencies = [step["latency_ms"] for step in hil["steps"]]
+    assert len(latencies) == TRIALS and all(lat is not None and lat > 0 for lat in latencies)
 
 
 def test_watchdog_zeroes_speed_and_the_rover_stops(hil):
@@ -98,7 +99,7 @@ def _logged(path):
 
 
 def test_logged_frames_decoded_by_cantools_agree_with_the_driver(hil):
-    commanded = {round(v, 3) for _, v, _ in hil["commands"]} | {0.0}
+    commanded = {round(v, 3) for _, _, v, _ in hil["commands"]} | {0.0}
     counters, motion, sequence = [], None, []
     x = y = 0.0
     last = None
