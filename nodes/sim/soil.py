@@ -43,18 +43,20 @@ def upsample(coarse: np.ndarray, shape: tuple[int, int], step: int) -> np.ndarra
     hc, wc = coarse.shape
     if (hc - 1) * step < h - 1 or (wc - 1) * step < w - 1 or hc < 2 or wc < 2:
         raise ValueError(f"upsample: a {hc}x{wc} grid at step {step} does not cover {h}x{w}")
-    rows = np.empty(((hc - 1) * step, wc), np.float32)
+    padded = np.pad(coarse, ((0, 1), (0, 1)), mode="edge")  # every slice below has a right neighbour
+    rows = np.empty((h, wc + 1), np.float32)
     for j in range(step):
+        n = len(range(j, h, step))
         f = np.float32(j / step)
-        np.multiply(coarse[:-1], 1 - f, out=rows[j::step])
-        rows[j::step] += f * coarse[1:]
-    rows = rows[:h]
-    out = np.empty((h, (wc - 1) * step), np.float32)
+        np.multiply(padded[:n], 1 - f, out=rows[j::step])
+        rows[j::step] += f * padded[1 : n + 1]
+    out = np.empty((h, w), np.float32)  # C-contiguous: callers write through out.ravel()
     for j in range(step):
+        n = len(range(j, w, step))
         f = np.float32(j / step)
-        np.multiply(rows[:, :-1], 1 - f, out=out[:, j::step])
-        out[:, j::step] += f * rows[:, 1:]
-    return out[:, :w]
+        np.multiply(rows[:, :n], 1 - f, out=out[:, j::step])
+        out[:, j::step] += f * rows[:, 1 : n + 1]
+    return out
 
 
 def _large_scale(x: np.ndarray, y: np.ndarray, seed: int, field_seed: int, scale: float, octaves: int
