@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from agrigraph.bus import Bus, BusConfig
+from agrigraph.bus import Bus, BusConfig, endpoint_free
 from agrigraph.graph import Graph, NodeEntry
 from agrigraph.runner import PARENT_ENV, SPEC_ENV
 
@@ -121,7 +121,10 @@ class Launcher:
 
     def run(self, duration_s: float | None = None, ready: threading.Event | None = None) -> int:
         """Run the graph until stopped, ``duration_s`` passes, or every node finished; returns the exit code."""
-        self.bus = Bus(BusConfig(namespace=self.graph.namespace, rendezvous=self.graph.endpoint, listen=True,
+        holder = endpoint_free(self.graph.endpoint)
+        log.info("%s the rendezvous %s", "holding" if holder else "joining the peers already at",
+                 self.graph.endpoint)
+        self.bus = Bus(BusConfig(namespace=self.graph.namespace, rendezvous=self.graph.endpoint, listen=holder,
                                  connect=self.graph.connect, extra=self.graph.zenoh))
         try:
             self.children = self._children()
@@ -133,6 +136,7 @@ class Launcher:
                 if child.id == RECORDER_ID:  # record from the first message on
                     self._wait_until_up([child])
             self._wait_until_up(self.children)
+            log.info("graph %s up: %d processes", self.graph.name, len(self.children))
             if ready is not None:
                 ready.set()
             deadline = None if duration_s is None else time.monotonic() + duration_s

@@ -62,3 +62,17 @@ def wait_until(predicate, timeout_s: float, interval_s: float = 0.05) -> bool:
             return True
         time.sleep(interval_s)
     return bool(predicate())
+
+
+def wait_for_line(proc: subprocess.Popen, needle: str, timeout_s: float = 60.0) -> list[str]:
+    """Read ``proc``'s output until a line contains ``needle``; returns the lines read."""
+    lines: list[str] = []
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if needle in line:
+            return lines
+    raise AssertionError(f"no line with {needle!r} within {timeout_s} s:\n{''.join(lines)}")

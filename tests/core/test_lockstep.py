@@ -9,7 +9,7 @@ import numpy as np
 
 from agrigraph import msgs
 from agrigraph.record import McapWriter, read_messages
-from tests.core.support import agrigraph, endpoint, write_graph
+from tests.core.support import agrigraph, endpoint, wait_for_line, write_graph
 
 
 def _input_recording(path: Path, n: int = 300) -> None:
@@ -45,6 +45,7 @@ record: {{topics: [/out/smoothed, /out/smoothed2]}}
 """, name=f"{name}.yaml")
     out = tmp / f"{name}.mcap"
     launch = agrigraph("launch", str(graph), "--record", str(out))
+    wait_for_line(launch, "graph lockstep up")
     try:
         replay = agrigraph("replay", str(source), "--lockstep", "--endpoint", ep,
                            "--wait-nodes", "smoother,smoother2,agrigraph-recorder")
