@@ -12,7 +12,7 @@ import can
 
 from agrigraph import msgs
 from drivers.can import ROVER_MAPPING
-from drivers.can.hil import percentile, run_loopback, run_ping
+from drivers.can.hil import moved_towards, percentile, run_loopback, run_ping
 from drivers.can.mapping import load_mapping
 from drivers.can.sim_rover import RoverCanEndpoint
 from drivers.can.translate import CommandEncoder, FrameDecoder
@@ -91,7 +91,7 @@ def step_breakdown(result: dict[str, Any]) -> list[dict[str, float]]:
             continue
         baseline = [fb_msg.decode(d)["LinearVelocity"] for t, i, d in frames if i == feedback_id and t < t_cmd][-1]
         t_fb = next((t for t, i, d in frames if i == feedback_id and t > t_cmd and
-                     (fb_msg.decode(d)["LinearVelocity"] - baseline) * (step["to"] - step["from"]) > 0.002), None)
+                     moved_towards(baseline, fb_msg.decode(d)["LinearVelocity"], step["from"], step["to"])), None)
         if t_fb is None:
             continue
         out.append({"cmd_to_frame_ms": (t_cmd - t0) * 1e3, "frame_to_feedback_ms": (t_fb - t_cmd) * 1e3,

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -34,6 +35,11 @@ DRIVER_TOPICS = {"inputs": {"cmd_vel": "/ugv/cmd_vel", "estop": "/ugv/estop"},
                  "outputs": {"odom": "/ugv/can/odom", "joint_states": "/ugv/can/joint_states",
                              "battery": "/ugv/battery", "diagnostics": "/diagnostics"}}
 INJECT = 5  # frames of each bad kind
+
+
+def moved_towards(before: float, now: float, start: float, target: float, threshold: float = 0.002) -> bool:
+    """True once a speed reading has left ``before`` by ``threshold`` in the direction start -> target."""
+    return (now - before) * math.copysign(1.0, target - start) > threshold
 
 
 def _bad_frames() -> dict[str, can.Message]:
@@ -101,7 +107,7 @@ class Client:
                 time.sleep(0.05 - (time.monotonic_ns() - t0) / 1e9 % 0.05)
                 with self.lock:
                     seen = seen or next((t for t, m in self.odom if t > t0 and
-                                         (m.twist.twist.linear.x - before) * (target - v) > 0.002), None)
+                                         moved_towards(before, m.twist.twist.linear.x, v, target)), None)
                 self.send(target, 0.0)
             results.append({"wall_ns": wall, "from": v, "to": target,
                             "latency_ms": None if seen is None else (seen - t0) / 1e6})
@@ -118,8 +124,9 @@ class Client:
         raise TimeoutError(f"no odometry from the CAN driver within {timeout_s} s")
 
     def status(self, node_id: str) -> dict[str, Any]:
+        """The node's status (counters and handler timings) through its Zenoh queryable."""
         replies = self.zenoh.query(f"{keys.node_key(keys.DEFAULT_NAMESPACE, node_id)}/status", timeout_s=2.0)
-        return next(iter(replies.values()))["counters"] if replies else {}
+        return next(iter(replies.values())) if replies else {"counters": {}, "handlers": {}}
 
     def close(self) -> None:
         self.notifier.stop()  # also stops (flushes and closes) the logger
@@ -147,14 +154,15 @@ def client_main(out: Path, log_path: Path, drive_s: float, trials: int) -> None:
         phases["silence"] = time.monotonic_ns()
         time.sleep(2.0)  # watchdog -> zero speed -> the rover brakes to a stop
         print("querying status", flush=True)
-        counters = {"driver": client.status("can_driver"), "rover": client.status("sim_rover")}
+        status = {"driver": client.status("can_driver"), "rover": client.status("sim_rover")}
         with client.lock:
             odom = [(t, msgs.stamp_ns(m.header.stamp), m.pose.pose.position.x, m.pose.pose.position.y,
                      m.pose.pose.orientation.z, m.pose.pose.orientation.w, m.twist.twist.linear.x,
                      m.twist.twist.angular.z) for t, m in client.odom]
             truth = [(t, m.pose.position.x, m.pose.position.y) for t, m in client.truth]
         out.write_text(json.dumps({"odom": odom, "truth": truth, "commands": client.commands,
-                                   "steps": steps, "counters": counters, "phases": phases,
+                                   "steps": steps, "counters": {k: v["counters"] for k, v in status.items()},
+                                   "handlers": {k: v["handlers"] for k, v in status.items()}, "phases": phases,
                                    "injected": dict.fromkeys(_bad_frames(), INJECT)}))
     finally:
         client.close()
