@@ -51,6 +51,7 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--steps", type=int, default=20, help="optimizer steps per epoch (default 20)")
     p.add_argument("--batch", type=int, default=8)
+    p.add_argument("--crop", type=int, default=384, help="training crop side at full resolution (pixel model)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--mix", nargs="+", type=float, help="sampling weight of each --data folder (default: equal)")
     p.add_argument("--limit", nargs="+", type=int,
@@ -87,7 +88,7 @@ def run_train(args: argparse.Namespace) -> int:
         print(f"{root}: {len(ids)} {fmt} images", file=sys.stderr)
     kind = "blob" if args.model == "blob" else "pixel"
     cfg = TrainConfig(kind=kind, layout=args.layout, epochs=args.epochs, steps=args.steps, batch=args.batch,
-                      seed=args.seed, threads=args.threads)
+                      crop=args.crop, seed=args.seed, threads=args.threads)
     checkpoint = args.out.with_suffix(".ckpt")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     bar = progress(range(cfg.epochs), total=cfg.epochs, desc=f"train {args.model}")

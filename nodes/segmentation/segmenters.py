@@ -61,12 +61,19 @@ def check_image(image: np.ndarray, channels: int) -> None:
 
 
 class PixelSegmenter:
-    """Pixel-wise segmentation with a ``PixelNet``."""
+    """Pixel-wise segmentation with a ``PixelNet``.
 
-    def __init__(self, net: PixelNet, layout: str) -> None:
+    With ``ndvi_gate`` (layouts with red and NIR) full-resolution pixels whose NDVI is not
+    above the gate are soil: the network's half-resolution borders are cut to the plants.
+    """
+
+    def __init__(self, net: PixelNet, layout: str, ndvi_gate: float | None = None) -> None:
         self.net = net.eval()
         self.layout = layout
-        check_layout(layout)
+        bands = check_layout(layout)
+        if ndvi_gate is not None and not {"r", "nir"} <= set(bands):
+            raise ValueError(f"an NDVI gate needs red and NIR bands; layout {layout!r} has {bands}")
+        self.ndvi_gate = ndvi_gate
 
     @torch.inference_mode()
     def segment(self, image: np.ndarray) -> Segmentation:
@@ -76,7 +83,12 @@ class PixelSegmenter:
         labels = argmax3(logits)[0].numpy()
         score = torch.softmax(logits, dim=1).amax(dim=1)[0].numpy()
         s = self.net.out_stride
-        return Segmentation(upsample_nearest(labels, s, image.shape[:2]), upsample_nearest(score, s, image.shape[:2]))
+        labels = upsample_nearest(labels, s, image.shape[:2])
+        if self.ndvi_gate is not None:
+            red = image[..., band_index(self.layout, "r")].astype(np.float32)
+            nir = image[..., band_index(self.layout, "nir")].astype(np.float32)
+            labels = np.where(nir - red > self.ndvi_gate * (nir + red), labels, 0).astype(np.uint8)  # NDVI > gate
+        return Segmentation(labels, upsample_nearest(score, s, image.shape[:2]))
 
 
 def band_index(layout: str, name: str) -> int:
@@ -165,7 +177,8 @@ def save(path: Path, model: PixelSegmenter | BlobSegmenter, meta: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if isinstance(model, PixelSegmenter):
-        blob = {"kind": "pixel", "config": model.net.config(), "state": model.net.state_dict()}
+        blob = {"kind": "pixel", "config": model.net.config(), "state": model.net.state_dict(),
+                "ndvi_gate": model.ndvi_gate}
     else:
         blob = {"kind": "blob", "params": vars(model.params),
                 "snet": model.snet.state_dict(), "cnet": model.cnet.state_dict(),
@@ -182,7 +195,7 @@ def load(name_or_path: str | Path, mode: str = "blob") -> PixelSegmenter | BlobS
     if blob["kind"] == "pixel":
         net = PixelNet(**blob["config"])
         net.load_state_dict(blob["state"])
-        return PixelSegmenter(net, blob["layout"])
+        return PixelSegmenter(net, blob["layout"], blob.get("ndvi_gate"))
     if blob["kind"] == "blob":
         s_net, c_net = snet(blob["in_channels"]), cnet(blob["in_channels"])
         s_net.load_state_dict(blob["snet"])

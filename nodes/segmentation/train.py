@@ -22,6 +22,7 @@ from nodes.segmentation.datasets import Sample
 from nodes.segmentation.patchnets import PatchNet, cnet, snet
 from nodes.segmentation.pixelnet import PixelNet
 from nodes.segmentation.segmenters import BlobParams, BlobSegmenter, PixelSegmenter
+from nodes.segmentation.vegetation import ndvi
 
 
 @dataclass
@@ -90,10 +91,10 @@ def downscale(samples: list[Sample], factor: int) -> list[Sample]:
 
 
 def class_weights(sources: list[list[Sample]], n: int = 3) -> torch.Tensor:
-    """Inverse square-root class frequencies over all labelled pixels, mean 1."""
+    """Inverse fourth-root class frequencies over all labelled pixels, mean 1."""
     counts = sum(np.bincount(s.labels.ravel(), minlength=n)[:n] for src in sources for s in src)
     freq = np.maximum(counts / counts.sum(), 1e-4)
-    w = freq ** -0.5
+    w = freq ** -0.25
     return torch.tensor(w / w.mean(), dtype=torch.float32)
 
 
@@ -138,7 +139,18 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
         return F.cross_entropy(net.forward_pooled(x), y, weight=weight)
 
     _fit(list(net.parameters()), loss_fn, cfg, checkpoint, lambda: {"state": net.state_dict()}, report)
-    return PixelSegmenter(net.eval(), cfg.layout)
+    bands = check_layout(cfg.layout)
+    gate = ndvi_gate(sources, cfg.layout) if {"r", "nir"} <= set(bands) else None
+    return PixelSegmenter(net.eval(), cfg.layout, gate)
+
+
+def ndvi_gate(sources: list[list[Sample]], layout: str, keep: float = 0.99) -> float:
+    """NDVI threshold that keeps the fraction ``keep`` of all labelled vegetation pixels."""
+    r, n = check_layout(layout).index("r"), check_layout(layout).index("nir")
+    values = np.concatenate([ndvi(s.image[..., r], s.image[..., n])[s.labels > 0] for src in sources for s in src])
+    if values.size == 0:
+        raise ValueError("no vegetation pixels in the training data to place the NDVI gate")
+    return float(np.quantile(values, 1 - keep))
 
 
 def _patch_loss(net: PatchNet, x: torch.Tensor, y: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,80 @@
+"""Commands end to end on a tiny hand-made CWFID-format folder: train, eval --json, data summarize."""
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from agrigraph.cli import Commands
+from nodes.segmentation import cli
+
+
+def _write_cwfid(root, n=4, size=(96, 128)):
+    rng = np.random.default_rng(0)
+    (root / "images").mkdir(parents=True)
+    (root / "annotations").mkdir()
+    yy, xx = np.mgrid[: size[0], : size[1]]
+    for i in range(n):
+        red = rng.integers(60, 90, size).astype(np.uint8)
+        nir = red.copy()
+        ann = np.zeros((*size, 3), np.uint8)
+        for cls, colour in ((1, (0, 255, 0)), (2, (255, 0, 0))):
+            cy, cx = rng.integers(20, size[0] - 20), rng.integers(20, size[1] - 20)
+            disk = (yy - cy) ** 2 + (xx - cx) ** 2 < (8 if cls == 1 else 14) ** 2
+            red[disk], nir[disk] = 30, 200
+            ann[disk] = colour
+        Image.fromarray(np.stack([red, nir, red], -1)).save(root / "images" / f"{i:03d}_image.png")
+        Image.fromarray(ann).save(root / "annotations" / f"{i:03d}_annotation.png")
+
+
+def _run(argv):
+    commands = Commands()
+    cli.register(commands)
+    return commands.run(argv)
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cwfid")
+    _write_cwfid(root)
+    return root
+
+
+def test_train_eval_summarize(folder, tmp_path, capsys):
+    pix, blob = tmp_path / "pix.pt", tmp_path / "blob.pt"
+    common = ["--data", str(folder), "--epochs", "1", "--steps", "2", "--batch", "2", "--crop", "64",
+              "--folds", "2", "--fold", "0"]
+    assert _run(["train", "segmentation", "--model", "pixel", "--out", str(pix), *common]) == 0
+    assert pix.is_file() and pix.with_suffix(".ckpt").is_file()
+    assert _run(["train", "segmentation", "--model", "blob", "--out", str(blob), *common]) == 0
+    capsys.readouterr()
+    assert _run(["eval", "segmentation", "--data", str(folder), "--format", "cwfid", "--model", str(blob),
+                 "--folds", "2", "--fold", "0", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("images", "iou", "miou", "global_accuracy", "class_accuracy", "vegetation_precision",
+                "vegetation_recall", "ms_per_image_p50", "blob_ma", "blob_map"):
+        assert key in result
+    assert result["images"] == 2 and set(result["iou"]) == {"soil", "crop", "weed"}
+    assert 0.0 <= result["global_accuracy"] <= 1.0
+    assert _run(["eval", "segmentation", "--data", str(folder), "--model", str(pix), "--images", "001",
+                 "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["images"] == 1 and "blob_ma" not in result
+    out = tmp_path / "summary.json"
+    assert _run(["data", "summarize", "--data", str(folder), "--k", "2", "--words", "4", "--model", str(blob),
+                 "--out", str(out)]) == 0
+    summary = json.loads(out.read_text())
+    assert len(summary["chosen"]) == 2 and set(summary["chosen"]) <= {"000", "001", "002", "003"}
+    assert 0 < summary["coverage"] <= summary["coverage_all"]
+
+
+def test_synthetic_only_model_refuses_real_data(folder, tmp_path):
+    with pytest.raises(SystemExit, match="synthetic"):
+        _run(["train", "segmentation", "--model", "pixel-synth", "--data", str(folder),
+              "--out", str(tmp_path / "x.pt")])
+
+
+def test_missing_weights_is_a_clear_error(folder, tmp_path):
+    with pytest.raises(FileNotFoundError, match="no weights"):
+        _run(["eval", "segmentation", "--data", str(folder), "--model", str(tmp_path / "none.pt")])

@@ -1,0 +1,138 @@
+"""The segmentation node: pairing by stamp, outputs, map positions, bad input counted and skipped."""
+
+import numpy as np
+import pytest
+
+from agrigraph import msgs
+from agrigraph.testing import NodeHarness
+from nodes.segmentation.detections import pixel_to_ground
+from nodes.segmentation.images import encode
+from nodes.segmentation.node import Segmentation
+from nodes.segmentation.pixelnet import PixelNet
+from nodes.segmentation.segmenters import PixelSegmenter
+from nodes.segmentation.segmenters import Segmentation as Result
+from nodes.segmentation.segmenters import save
+
+H, W = 48, 64
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    path = tmp_path_factory.mktemp("w") / "tiny.pt"
+    save(path, PixelSegmenter(PixelNet(2, width=4), "rnir"), {"model": "test"})
+    return str(path)
+
+
+def _pair(stamp, h=H, w=W):
+    rng = np.random.default_rng(stamp)
+    rgb = encode(rng.integers(0, 255, (h, w, 3), dtype=np.uint8), "rgb8", stamp, "cam")
+    nir = encode(rng.integers(0, 255, (h, w), dtype=np.uint8), "mono8", stamp, "cam")
+    return rgb, nir
+
+
+def _harness(weights, **params):
+    return NodeHarness(Segmentation, params={"model": weights, "min_area_px": 1, **params})
+
+
+def test_pair_gives_label_image_and_detections(weights):
+    h = _harness(weights)
+    rgb, nir = _pair(5)
+    h.feed("rgb", rgb)
+    assert h.outputs["labels"] == []           # waits for the NIR image of the same stamp
+    h.feed("nir", nir)
+    (labels,) = h.outputs["labels"]
+    assert (labels.height, labels.width, labels.encoding) == (H, W, "mono8")
+    assert msgs.stamp_ns(labels.header.stamp) == 5 and labels.header.frame_id == "cam"
+    assert set(np.unique(labels.data)) <= {0, 1, 2}
+    (det,) = h.outputs["detections"]
+    assert det.position_frame_id == "" and all(not d.has_position for d in det.detections)
+    assert h.status()["counters"]["images_segmented"] == 1
+
+
+def _bad_messages():
+    rgb, nir = _pair(7)
+    wrong_enc = encode(np.zeros((H, W), np.uint8), "mono8", 7, "cam")
+    wrong_enc.encoding = "16UC1"
+    truncated = encode(np.zeros((H, W, 3), np.uint8), "rgb8", 7, "cam")
+    truncated.data = truncated.data[:-10]
+    one_channel_as_rgb = encode(np.zeros((H, W), np.uint8), "mono8", 7, "cam")
+    one_channel_as_rgb.encoding = "rgb8"           # claims 3 channels, carries 1
+    small = _pair(7, 32, 32)[0]
+    return [("nir", wrong_enc, "16UC1"), ("rgb", truncated, "data bytes"),
+            ("rgb", one_channel_as_rgb, "step"), ("rgb", small, "size 32x32"),
+            ("nir", rgb, "rgb8")]
+
+
+@pytest.mark.parametrize(("port", "msg", "why"), _bad_messages())
+def test_bad_input_is_counted_logged_and_skipped(weights, port, msg, why, caplog):
+    h = _harness(weights, width=W, height=H)
+    assert h.feed(port, msg)                       # handled, not raised
+    assert h.status()["counters"]["bad_input"] == 1
+    assert h.status()["counters"]["handler_errors"] == 0
+    assert why in caplog.text
+    rgb, nir = _pair(8)                            # the node keeps working afterwards
+    h.feed("rgb", rgb)
+    h.feed("nir", nir)
+    assert len(h.outputs["labels"]) == 1
+
+
+def test_size_mismatch_between_rgb_and_nir(weights):
+    h = _harness(weights)
+    h.feed("rgb", _pair(3)[0])
+    h.feed("nir", _pair(3, 40, 40)[1])
+    assert h.status()["counters"]["bad_input"] == 1 and h.outputs["labels"] == []
+
+
+def test_unpaired_images_are_dropped_and_counted(weights):
+    h = _harness(weights, max_pending=2)
+    for stamp in (1, 2, 3):
+        h.feed("rgb", _pair(stamp)[0])
+    assert h.status()["counters"]["unpaired_dropped"] == 1
+    h.feed("nir", _pair(1)[1])                     # its partner was dropped
+    assert h.outputs["labels"] == []
+    h.feed("nir", _pair(3)[1])
+    assert len(h.outputs["labels"]) == 1
+
+
+class _SquareWeed:
+    """A stand-in segmenter that labels one known square as weed (isolates the node's wiring)."""
+
+    layout = "rnir"
+
+    def segment(self, image):
+        labels = np.zeros(image.shape[:2], np.uint8)
+        labels[10:20, 30:40] = 2
+        return Result(labels, np.where(labels > 0, 0.75, 0).astype(np.float32))
+
+
+def test_weed_positions_in_map_frame(weights):
+    fx = fy = 100.0
+    h = _harness(weights, fx=fx, fy=fy, cx=32.0, cy=24.0, ground_z=0.0)
+    h.node.model = _SquareWeed()
+    # camera 2 m above the ground at (5, 3), looking straight down: optical z = -map z,
+    # optical x = map x, optical y = -map y (a rotation of 180 degrees about x)
+    pose = msgs.new("geometry_msgs/msg/PoseStamped", header=msgs.header(0, "map"))
+    pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = 5.0, 3.0, 2.0
+    pose.pose.orientation.x, pose.pose.orientation.w = 1.0, 0.0
+    h.feed("pose", pose)
+    rgb, nir = _pair(9)
+    h.feed("rgb", rgb)
+    h.feed("nir", nir)
+    (out,) = h.outputs["detections"]
+    (d,) = out.detections
+    assert (d.label, d.area_px) == (2, 100) and d.score == pytest.approx(0.75)
+    assert (d.u, d.v) == pytest.approx((34.5, 14.5))
+    assert out.position_frame_id == "map" and d.has_position
+    assert d.position.x == pytest.approx(5.0 + 2.0 * (34.5 - 32.0) / fx)
+    assert d.position.y == pytest.approx(3.0 - 2.0 * (14.5 - 24.0) / fy)
+    assert d.position.z == pytest.approx(0.0)
+
+
+def test_pixel_to_ground_rejects_upward_rays():
+    up = np.eye(3)                                 # optical z along map +z: looks at the sky
+    assert pixel_to_ground(0, 0, 1, 1, 0, 0, np.array([0, 0, 1.0]), up) is None
+
+
+def test_bad_params_rejected(weights):
+    with pytest.raises(ValueError, match="max_pending"):
+        _harness(weights, max_pending=0)
