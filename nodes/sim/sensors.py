@@ -176,7 +176,7 @@ class WheelOdometryConfig:
     slip_tau_s: float = 4.0
     slip_per_slope: float = 0.3       # extra slip per unit uphill slope
     speed_noise_m_s: float = 0.01
-    steer_bias_rad: float = 0.0015
+    steer_bias_rad: float = 0.0008
     steer_noise_rad: float = 0.003
     wheelbase_m: float = 1.4
 
