@@ -4,9 +4,10 @@ Each cell holds the terrain averaged over the cell (``SUBSAMPLES``^2 samples) pl
 
     e(c) = b + sigma_e * g(c)
 
-with b a constant bias and g a zero-mean, unit-variance spatially correlated field (white noise
-on the DEM grid smoothed by a Gaussian of ``correlation_m``, then standardized). The result is a
-grid_map ``GridMap`` with the layer ``elevation``.
+with b a constant bias and g a spatially correlated field (white noise on the DEM grid smoothed
+by a Gaussian of ``correlation_m``), standardized to zero mean and unit variance over the cells
+inside the field, so the configured bias and noise are what the field's cells carry. The result
+is a grid_map ``GridMap`` with the layer ``elevation``.
 """
 
 from __future__ import annotations
@@ -60,15 +61,17 @@ def cell_mean_height(surface: HeightField, geometry: GridGeometry) -> np.ndarray
     return z.mean(axis=(-2, -1))
 
 
-def correlated_error(shape: tuple[int, int], resolution_m: float, params: DemParams) -> np.ndarray:
-    """Zero-mean field with std ``noise_m`` and correlation length ``correlation_m``."""
+def correlated_error(shape: tuple[int, int], resolution_m: float, params: DemParams,
+                     reference: np.ndarray) -> np.ndarray:
+    """Field with correlation length ``correlation_m``, zero mean and std ``noise_m`` over the
+    cells where ``reference`` is true (the field's cells)."""
     rng = np.random.default_rng([int(params.seed) & 0xFFFFFFFF, 0xD3])
     white = rng.standard_normal(shape)
     smooth = gaussian_filter(white, sigma=params.correlation_m / resolution_m, mode="reflect")
-    std = smooth.std()
+    std = smooth[reference].std()
     if params.noise_m == 0.0 or std == 0.0:
         return np.zeros(shape)
-    return params.noise_m * (smooth - smooth.mean()) / std
+    return params.noise_m * (smooth - smooth[reference].mean()) / std
 
 
 def make_dem(surface: HeightField, rect: tuple[float, float, float, float], params: DemParams) -> GridMap:
@@ -77,7 +80,11 @@ def make_dem(surface: HeightField, rect: tuple[float, float, float, float], para
     m = params.margin_m
     geometry = GridGeometry.covering(xmin - m, xmax + m, ymin - m, ymax + m, params.resolution_m)
     z = cell_mean_height(surface, geometry)
-    z = z + params.bias_m + correlated_error(z.shape, params.resolution_m, params)
+    cx, cy = geometry.cell_centers()
+    inside = (cx >= xmin) & (cx <= xmax) & (cy >= ymin) & (cy <= ymax)
+    if not inside.any():
+        raise ValueError(f"DEM rect {rect} contains no cell centre at {params.resolution_m} m resolution")
+    z = z + params.bias_m + correlated_error(z.shape, params.resolution_m, params, inside)
     return GridMap(geometry, {ELEVATION: z.astype(np.float32)}, frame_id="map",
                    basic_layers=[ELEVATION])
 

@@ -25,10 +25,13 @@ def test_grid_covers_field_with_margin_at_10_m() -> None:
 def test_error_is_bias_plus_correlated_noise_of_configured_size() -> None:
     dem = FIELD.dem()
     truth = cell_mean_height(FIELD.terrain, dem.geometry)
-    err = dem.layers[ELEVATION] - truth
+    cx, cy = dem.geometry.cell_centers()
+    inside = (cx >= 0) & (cx <= 120) & (cy >= 0) & (cy <= 80)
+    err = (dem.layers[ELEVATION] - truth)[inside]
     cfg = FIELD.config
     assert err.mean() == pytest.approx(cfg.dem_bias_m, abs=1e-5)
     assert err.std() == pytest.approx(cfg.dem_noise_m, abs=1e-5)
+    err = dem.layers[ELEVATION] - truth
     # spatially correlated: neighbouring cells' errors are strongly correlated (white noise: ~0)
     e = err - err.mean()
     corr = np.sum(e[1:, :] * e[:-1, :]) / np.sqrt(np.sum(e[1:, :] ** 2) * np.sum(e[:-1, :] ** 2))
@@ -40,7 +43,8 @@ def test_measured_rmse_against_terrain_is_metre_level() -> None:
     rng = np.random.default_rng(0)
     x, y = rng.uniform(0, 120, 20000), rng.uniform(0, 80, 20000)
     rmse = float(np.sqrt(np.mean((layer.at(x, y) - FIELD.height(x, y)) ** 2)))
-    assert 0.4 < rmse < 1.5  # configured: bias 0.5 m, correlated noise 0.7 m
+    # configured: bias 0.5 m, correlated noise 0.7 m over the field's cells -> sqrt(0.5^2 + 0.7^2)
+    assert rmse == pytest.approx(np.hypot(0.5, 0.7), rel=0.1)
     exact = make_dem(FIELD.terrain, (0, 120, 0, 80), DemParams(bias_m=0.0, noise_m=0.0)).layer(ELEVATION)
     interp = float(np.sqrt(np.mean((exact.at(x, y) - FIELD.height(x, y)) ** 2)))
     assert interp < 0.1  # without the error model only the 10 m interpolation error is left
