@@ -79,8 +79,8 @@ def _leaf(species: str, length: float, heading: float, growth: float, rng: np.ra
                               rachis_width=max(0.0008, length * 0.025), leaflet_angle=rng.uniform(0.6, 1.0),
                               order=2 if growth > 0.55 else 1)
     if species == "matricaria":  # chamomile-like weed: finely divided, twice pinnate
-        return pinnate_leaves(length, length * 0.35, length * 0.035, heading, 0.25, 0.15, 0.05, rng,
-                              pairs=int(rng.integers(4, 7)), rachis_width=length * 0.03, leaflet_angle=1.0,
+        return pinnate_leaves(length, length * 0.35, length * 0.06, heading, 0.25, 0.15, 0.05, rng,
+                              pairs=int(rng.integers(4, 7)), rachis_width=length * 0.05, leaflet_angle=1.0,
                               order=2 if growth > 0.3 else 1)
     if species == "capsella":  # rosette; young leaves are entire, later ones lobed
         lobes = 0 if growth < 0.3 else int(rng.integers(2, 5))

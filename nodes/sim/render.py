@@ -206,6 +206,7 @@ class _PackedPlant:
     keys: np.ndarray  # (P, 3, 3) midrib base, middle and tip joints
     half_width: np.ndarray  # (P,) largest half width [m]
     gain: np.ndarray  # (P,) per-leaf brightness variation
+    visible_gain: np.ndarray  # (P,) per-leaf variation of the visible bands (age, water, chlorophyll)
 
 
 @lru_cache(maxsize=4096)
@@ -218,7 +219,7 @@ def _packed(plant: PlantInstance) -> _PackedPlant:
     half = np.maximum.reduceat(np.concatenate([p.half_width for p in parts]), first)
     rng = np.random.default_rng([int(plant.seed) & 0xFFFFFFFF, 13])
     return _PackedPlant(np.concatenate([p.outline for p in parts]), np.array([len(p.outline) for p in parts]),
-                        keys, half, rng.uniform(0.85, 1.15, len(parts)))
+                        keys, half, rng.uniform(0.85, 1.15, len(parts)), rng.lognormal(0.0, 0.25, len(parts)))
 
 
 @dataclass
@@ -230,6 +231,7 @@ class _Painted:
     pix: np.ndarray  # (N,) flat indices of vegetation pixels
     owner: np.ndarray  # (N,) index of the plant drawn there
     shade: np.ndarray  # (N,) leaf shading factor
+    visible: np.ndarray  # (N,) extra factor of the visible bands
 
 
 def _paint(plants: list[PlantInstance], proj: _Camera | _Ortho) -> _Painted:
@@ -243,7 +245,7 @@ def _paint(plants: list[PlantInstance], proj: _Camera | _Ortho) -> _Painted:
     height = np.zeros(shape, np.float32)
     if not plants:
         empty = np.zeros(0, np.int64)
-        return _Painted(labels, height, empty, empty, np.zeros(0, np.float32))
+        return _Painted(labels, height, empty, empty, np.zeros(0, np.float32), np.zeros(0, np.float32))
     packs = [_packed(p) for p in plants]
     counts = [len(k.sizes) for k in packs]
     top = rasterize_parts(proj.project(np.concatenate([k.vertices for k in packs])),
@@ -267,7 +269,8 @@ def _paint(plants: list[PlantInstance], proj: _Camera | _Ortho) -> _Painted:
     crop = np.array([p.is_crop for p in plants])[plant_of[part]]
     labels.ravel()[pix] = np.where(crop, CROP, WEED)
     height.ravel()[pix] = z
-    return _Painted(labels, height, pix, plant_of[part], shade.astype(np.float32))
+    visible = np.concatenate([k.visible_gain for k in packs])[part].astype(np.float32)
+    return _Painted(labels, height, pix, plant_of[part], shade.astype(np.float32), visible)
 
 
 def _soft_shadow(labels: np.ndarray, height: np.ndarray, proj: _Camera | _Ortho, light: Light,
@@ -340,7 +343,8 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     for ch in range(4):
         gain, offset = response.gain[ch], response.offset[ch]
         img = upsample((offset + gain * refl[..., ch] * lit_band[ch]).astype(np.float32), shape, _STEP)
-        img.ravel()[painted.pix] = offset + gain * table[painted.owner, ch] * veg_irr
+        leaf = table[painted.owner, ch] * veg_irr
+        img.ravel()[painted.pix] = offset + gain * (leaf if ch == 3 else leaf * painted.visible)
         if response.noise_std > 0:
             # uniform bytes (std 73.9): after the 3x3 blur the grain is close to Gaussian
             noise = np.frombuffer(rng.bytes(img.size), np.uint8).reshape(shape).astype(np.float32)

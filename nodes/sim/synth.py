@@ -27,7 +27,7 @@ CHANNELS = ("rgbnir", "rnir", "rgb")
 # weed species and their shares per crop (CWFID's carrot field is rich in chamomile-like
 # finely divided weeds and small broad-leaved seedlings)
 WEED_MIX: dict[str, dict[str, float]] = {
-    "carrot": {"matricaria": 0.3, "capsella": 0.25, "sugar_beet": 0.2, "galium": 0.15, "grass": 0.1},
+    "carrot": {"sugar_beet": 0.35, "matricaria": 0.3, "capsella": 0.2, "grass": 0.1, "galium": 0.05},
     "sugar_beet": {"capsella": 0.35, "matricaria": 0.25, "galium": 0.2, "grass": 0.2},
 }
 
@@ -41,11 +41,11 @@ class SynthConfig:
     width: int = 1296
     height: int = 966
     camera_height_m: tuple[float, float] = (0.42, 0.5)  # range of the camera height above the soil
-    plant_spacing_m: tuple[float, float] = (0.02, 0.05)  # in-row spacing of the crop
-    missing: float = 0.2  # probability that a crop position is empty
-    crop_growth: tuple[float, float] = (0.15, 0.75)
-    weeds_per_m2: tuple[float, float] = (20.0, 140.0)
-    weed_growth: tuple[float, float] = (0.05, 0.55)
+    plant_spacing_m: tuple[float, float] = (0.04, 0.08)  # in-row spacing of the crop
+    missing: float = 0.25  # probability that a crop position is empty
+    crop_growth: tuple[float, float] = (0.15, 0.55)
+    weeds_per_m2: tuple[float, float] = (30.0, 150.0)
+    weed_growth: tuple[float, float] = (0.2, 0.7)
 
     def __post_init__(self) -> None:
         if self.crop not in WEED_MIX:
@@ -111,13 +111,13 @@ def sample_scene(config: SynthConfig, seed: int, index: int) -> Scene:
         else:
             x, y = rng.uniform(cx - half_x, cx + half_x), rng.uniform(cy - half_y, cy + half_y)
         species = names[rng.choice(len(names), p=np.array(list(mix.values())) / sum(mix.values()))]
-        growth = rng.uniform(*config.weed_growth) * (0.35 if species == "sugar_beet" else 1.0)  # seedlings
+        growth = rng.uniform(*config.weed_growth) * (0.4 if species == "sugar_beet" else 1.0)  # seedlings
         plants.append(PlantInstance(species, float(x), float(y), float(growth),
                                     float(rng.uniform(0, 2 * np.pi)), int(rng.integers(2**31)), False))
     light = Light(sun_azimuth=float(rng.uniform(0, 2 * np.pi)), sun_elevation=float(rng.uniform(0.6, 1.4)),
                   intensity=float(rng.uniform(0.85, 1.15)), shadow_strength=float(rng.uniform(0.1, 0.45)))
     soil = replace(SoilLook(), moisture=float(rng.uniform(0.1, 0.7)),
-                   clod_relief=float(rng.uniform(1.0, 2.2)), stone_fraction=float(rng.uniform(0.0, 0.03)))
+                   clod_relief=float(rng.uniform(1.0, 2.2)), stone_fraction=float(rng.uniform(0.0, 0.015)))
     pose = (float(cx), float(cy), float(h), float(np.pi / 2 + rng.normal(0.0, 0.08)))
     return Scene(plants, pose, light, soil, int(rng.integers(2**31)))
 
