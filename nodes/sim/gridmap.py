@@ -238,8 +238,12 @@ def from_message(msg: Any) -> GridMap:
     q = info.pose.orientation
     if not np.allclose([q.x, q.y, q.z], 0.0, atol=1e-9) or not np.isclose(abs(q.w), 1.0, atol=1e-9):
         raise GridMapError("grid map pose orientation must be the identity (grid_map maps are axis aligned)")
-    rows = round(float(info.length_x) / res)
-    cols = round(float(info.length_y) / res)
+    lx, ly = float(info.length_x), float(info.length_y)
+    if not (np.isfinite(lx) and np.isfinite(ly) and lx > 0 and ly > 0):
+        raise GridMapError(f"lengths must be positive and finite, got ({lx!r}, {ly!r})")
+    rows, cols = round(lx / res), round(ly / res)
+    if abs(rows * res - lx) > 1e-6 * max(lx, res) or abs(cols * res - ly) > 1e-6 * max(ly, res):
+        raise GridMapError(f"lengths ({lx}, {ly}) are not whole multiples of the resolution {res}")
     geometry = GridGeometry(float(info.pose.position.x), float(info.pose.position.y), res, rows, cols)
     if len(msg.layers) != len(msg.data):
         raise GridMapError(f"{len(msg.layers)} layer names but {len(msg.data)} data arrays")

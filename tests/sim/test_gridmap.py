@@ -111,3 +111,26 @@ def test_round_trip_any_grid_and_cell_centres_exact(rows: int, cols: int, res: f
     vals = back.layer("a").at(x, y)
     ok = ~np.isnan(data)
     np.testing.assert_allclose(vals[ok & ~np.isnan(vals)], data[ok & ~np.isnan(vals)], rtol=1e-5, atol=1e-5)
+
+
+@settings(max_examples=60, deadline=None)
+@given(labels=st.lists(st.sampled_from(["column_index", "row_index", "", "x"]), min_size=0, max_size=3),
+       sizes=st.lists(st.integers(0, 9), min_size=0, max_size=3), n_data=st.integers(0, 30),
+       offset=st.integers(0, 5), length=st.floats(-5.0, 50.0) | st.just(float("nan")),
+       start=st.integers(0, 10))
+def test_garbage_layouts_raise_only_gridmap_errors(labels: list[str], sizes: list[int], n_data: int,
+                                                   offset: int, length: float, start: int) -> None:
+    msg = to_message(_grid(), 1)
+    arr = msg.data[0]
+    arr.layout.dim = [msgs.new("std_msgs/msg/MultiArrayDimension", label=lab, size=size, stride=0)
+                      for lab, size in zip(labels, sizes, strict=False)]
+    arr.layout.data_offset = offset
+    arr.data = np.arange(n_data, dtype=np.float32)
+    msg.info.length_x = length
+    msg.outer_start_index = start
+    try:
+        grid = from_message(msg)
+    except GridMapError:
+        return
+    g = grid.geometry
+    assert grid.layers["elevation"].shape == (g.rows, g.cols)
