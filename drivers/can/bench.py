@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import time
@@ -103,19 +104,30 @@ def _summary(values: list[float]) -> dict[str, float]:
     return {"median": statistics.median(values), "p99": percentile(values, 0.99), "n": len(values)}
 
 
+def hil_latency(workdir: Path, transport: str, trials: int) -> dict[str, Any]:
+    """cmd_vel -> odometry latency over one transport, its breakdown and the driver's counters."""
+    hil = run_loopback(workdir, transport=transport, drive_s=2.0, trials=trials, timeout_s=120.0 + trials)
+    latencies = [s["latency_ms"] for s in hil["steps"] if s["latency_ms"] is not None]
+    parts = step_breakdown(hil)
+    return {
+        "cmd_vel_to_odom_ms": _summary(latencies),
+        "breakdown_ms_median": {key: statistics.median(p[key] for p in parts) for key in parts[0]} if parts else {},
+        "driver_counters": {k: hil["counters"]["driver"].get(k, 0) for k in
+                            ("frames_received", "frames_decoded", "own_frames", "unknown_id", "bad_length",
+                             "bad_checksum", "out_of_range", "watchdog_trips", "handler_errors")},
+        "driver_poll_ms": hil["handlers"]["driver"].get("poll", {}),
+        "rover_tick_ms": hil["handlers"]["rover"].get("tick", {}),
+    }
+
+
 def run_bench(trials: int = 30, pings: int = 500, workdir: Path | None = None) -> dict[str, Any]:
     """Every measurement of docs/can.md in one JSON-able dict."""
     report: dict[str, Any] = {"codec": codec_costs()}
     with tempfile.TemporaryDirectory(dir=workdir) as tmp:
-        rtt = run_ping(Path(tmp), count=pings)
-        report["udp_multicast_rtt_ms"] = _summary(rtt)
-        hil = run_loopback(Path(tmp), drive_s=2.0, trials=trials, timeout_s=120.0 + trials)
-        latencies = [s["latency_ms"] for s in hil["steps"] if s["latency_ms"] is not None]
-        report["cmd_vel_to_odom_ms"] = _summary(latencies)
-        parts = step_breakdown(hil)
-        report["breakdown_ms_median"] = {key: statistics.median(p[key] for p in parts) for key in parts[0]} \
-            if parts else {}
-        report["hil_counters"] = {k: hil["counters"]["driver"].get(k, 0) for k in
-                                  ("frames_received", "frames_decoded", "own_frames", "unknown_id", "bad_length",
-                                   "bad_checksum", "out_of_range", "watchdog_trips", "handler_errors")}
+        for transport in ("udp_multicast", "unix"):
+            sub = Path(tmp) / transport
+            sub.mkdir()
+            report[transport] = {"frame_rtt_ms": _summary(run_ping(sub, count=pings, transport=transport)),
+                                 **hil_latency(sub, transport, trials)}
+    report["load_average_1min"] = os.getloadavg()[0]
     return report

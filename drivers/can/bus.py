@@ -1,4 +1,8 @@
-"""Opening python-can buses (virtual, udp_multicast, socketcan) and keeping one open with back-off."""
+"""Opening python-can buses and keeping one open with back-off.
+
+Backends: ``virtual`` (one process), ``unix`` (processes of one host, ``drivers.can.unixbus``, no root),
+``udp_multicast`` (processes inside a loopback-only network namespace), ``socketcan`` (real robots).
+"""
 
 from __future__ import annotations
 
@@ -9,7 +13,9 @@ from collections.abc import Callable
 
 import can
 
-BACKENDS = ("virtual", "udp_multicast", "socketcan")
+from drivers.can.unixbus import UnixDatagramBus
+
+BACKENDS = ("virtual", "unix", "udp_multicast", "socketcan")
 UDP_MULTICAST_GROUP = "239.74.163.2"   # IPv4: the default IPv6 group delivers nothing in a lo-only netns
 UDP_MULTICAST_PORT = 43113
 
@@ -63,6 +69,8 @@ def open_bus(interface: str, channel: str, *, port: int = UDP_MULTICAST_PORT,
                 f"udp_multicast: refusing to open outside a loopback-only network namespace "
                 f"(interfaces here: {others}); run it with drivers.can.netns")
         return can.Bus(interface="udp_multicast", channel=channel, port=port)
+    if interface == "unix":
+        return UnixDatagramBus(channel)
     return can.Bus(interface="virtual", channel=channel)
 
 

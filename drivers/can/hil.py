@@ -1,10 +1,11 @@
-"""Hardware-in-the-loop loopback: driver node + simulated rover node talking udp_multicast in a lo-only netns.
+"""Hardware-in-the-loop loopback: the driver node and the simulated rover node as separate processes.
 
-``run_loopback`` (outside the namespace) creates the namespace and starts three processes in it:
+``run_loopback`` starts three processes, over udp_multicast inside a fresh loopback-only network
+namespace (or over the ``unix`` bus on this host):
 this module's ``client`` (holds the Zenoh rendezvous, logs every CAN frame with python-can's own
 ``can.Logger``, publishes ``/ugv/cmd_vel``, records ``/ugv/can/odom`` and ``/ugv/ground_truth``,
 injects bad frames, queries the driver status) and the two nodes through ``agrigraph.runner``.
-``echo``/``ping`` measure the bare udp_multicast frame round trip between two processes.
+``echo``/``ping`` measure the bare frame round trip between two processes.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import argparse
 import json
 import math
 import os
+import socket
 import statistics
 import subprocess
 import sys
@@ -27,7 +29,7 @@ from agrigraph import keys, msgs
 from agrigraph.bus import Bus, BusConfig
 from agrigraph.runner import NodeSpec
 from drivers.can.bus import UDP_MULTICAST_GROUP, UDP_MULTICAST_PORT, open_bus
-from drivers.can.netns import LoopbackNamespace
+from drivers.can.netns import LoopbackNamespace, ProcessGroup
 
 RENDEZVOUS = "tcp/127.0.0.1:7461"
 PING_ID, PONG_ID = 0x7A0, 0x7A1
@@ -55,15 +57,15 @@ def _bad_frames() -> dict[str, can.Message]:
 class Client:
     """The test bench inside the namespace: commands in over Zenoh, odometry and CAN frames recorded."""
 
-    def __init__(self, log_path: Path) -> None:
-        self.zenoh = Bus(BusConfig(rendezvous=RENDEZVOUS, listen=True))
+    def __init__(self, log_path: Path, transport: str, channel: str, rendezvous: str) -> None:
+        self.zenoh = Bus(BusConfig(rendezvous=rendezvous, listen=True))
         self.cmd = self.zenoh.publisher("/ugv/cmd_vel", "geometry_msgs/msg/TwistStamped")
         self.lock = threading.Lock()
         self.odom: list[tuple[int, Any]] = []
         self.truth: list[tuple[int, Any]] = []
         self.zenoh.subscribe("/ugv/can/odom", "nav_msgs/msg/Odometry", self._sink(self.odom))
         self.zenoh.subscribe("/ugv/ground_truth", "geometry_msgs/msg/PoseStamped", self._sink(self.truth))
-        self.can = open_bus("udp_multicast", UDP_MULTICAST_GROUP, port=UDP_MULTICAST_PORT)
+        self.can = open_bus(transport, channel, port=UDP_MULTICAST_PORT)
         self.logger = can.Logger(str(log_path))
         self.notifier = can.Notifier(self.can, [self.logger], timeout=0.05)
         self.commands: list[tuple[int, int, float, float]] = []  # (monotonic ns, wall ns, v, w)
@@ -134,9 +136,10 @@ class Client:
         self.zenoh.close()
 
 
-def client_main(out: Path, log_path: Path, drive_s: float, trials: int) -> None:
+def client_main(args: argparse.Namespace) -> None:
     """The scenario: drive, latency steps, bad frames, silence (watchdog), then status."""
-    client = Client(log_path)
+    client = Client(args.log, args.transport, args.channel, args.rendezvous)
+    drive_s, trials, out = args.drive_s, args.trials, args.out
     try:
         client.wait_for_odometry(60.0)
         print("odometry flowing", flush=True)
@@ -168,9 +171,9 @@ def client_main(out: Path, log_path: Path, drive_s: float, trials: int) -> None:
         client.close()
 
 
-def echo_main(seconds: float) -> None:
+def echo_main(seconds: float, transport: str, channel: str) -> None:
     """Answer every ping frame with a pong carrying the same payload."""
-    bus = open_bus("udp_multicast", UDP_MULTICAST_GROUP, port=UDP_MULTICAST_PORT)
+    bus = open_bus(transport, channel, port=UDP_MULTICAST_PORT)
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         frame = bus.recv(0.1)
@@ -179,9 +182,9 @@ def echo_main(seconds: float) -> None:
     bus.shutdown()
 
 
-def ping_main(out: Path, count: int) -> None:
+def ping_main(out: Path, count: int, transport: str, channel: str) -> None:
     """Frame round trips through the echo process [ms], written as JSON."""
-    bus = open_bus("udp_multicast", UDP_MULTICAST_GROUP, port=UDP_MULTICAST_PORT)
+    bus = open_bus(transport, channel, port=UDP_MULTICAST_PORT)
     rtts = []
     for i in range(count + 20):
         payload = i.to_bytes(8, "little")
@@ -203,50 +206,85 @@ def _node_env(spec: NodeSpec) -> dict[str, str]:
     return {**os.environ, "AGRIGRAPH_NODE_SPEC": spec.to_json()}
 
 
-def run_loopback(workdir: Path, *, drive_s: float = 3.0, trials: int = 3, timeout_s: float = 120.0,
-                 nice: int = 0) -> dict[str, Any]:
-    """Run the HIL scenario in a fresh loopback namespace; returns the client's results plus the paths."""
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def run_loopback(workdir: Path, *, transport: str = "udp_multicast", drive_s: float = 3.0, trials: int = 3,
+                 timeout_s: float = 120.0) -> dict[str, Any]:
+    """Run the HIL scenario; returns the client's results plus the paths.
+
+    ``udp_multicast`` runs everything in a fresh loopback-only network namespace (needs root);
+    ``unix`` runs the processes on this host over ``drivers.can.unixbus``.
+    """
     out, log_path = workdir / "hil.json", workdir / "frames.blf"
-    prefix = ["nice", "-n", str(nice)] if nice else []
-    py = [*prefix, sys.executable]
-    can_params = {"interface": "udp_multicast", "channel": UDP_MULTICAST_GROUP, "port": UDP_MULTICAST_PORT}
+    if transport == "udp_multicast":
+        channel, rendezvous, place = UDP_MULTICAST_GROUP, RENDEZVOUS, LoopbackNamespace()
+    elif transport == "unix":
+        channel = f"hil-{os.getpid()}-{workdir.name}"
+        rendezvous, place = f"tcp/127.0.0.1:{_free_port()}", HostPlace()
+    else:
+        raise ValueError(f"transport must be 'udp_multicast' or 'unix', got {transport!r}")
+    can_params = {"interface": transport, "channel": channel, "port": UDP_MULTICAST_PORT}
     rover = NodeSpec(id="sim_rover", module="drivers.can.sim_rover_node", params=can_params,
-                     outputs={"ground_truth": "/ugv/ground_truth"}, rendezvous=RENDEZVOUS)
+                     outputs={"ground_truth": "/ugv/ground_truth"}, rendezvous=rendezvous)
     driver = NodeSpec(id="can_driver", module="drivers.can.node", params=can_params,
-                      rendezvous=RENDEZVOUS, **DRIVER_TOPICS)
-    with LoopbackNamespace() as ns:
-        interfaces = ns.interfaces()
+                      rendezvous=rendezvous, **DRIVER_TOPICS)
+    with place:
+        interfaces = place.interfaces()
         logs = {name: open(workdir / f"{name}.log", "w") for name in ("client", "sim_rover", "can_driver")}  # noqa: SIM115
         try:
-            client = ns.popen([*py, "-m", "drivers.can.hil", "client", "--out", str(out), "--log", str(log_path),
-                               "--drive-s", str(drive_s), "--trials", str(trials)],
-                              stdout=logs["client"], stderr=subprocess.STDOUT)
+            client = place.popen([sys.executable, "-m", "drivers.can.hil", "client", "--out", str(out),
+                                  "--log", str(log_path), "--drive-s", str(drive_s), "--trials", str(trials),
+                                  "--transport", transport, "--channel", channel, "--rendezvous", rendezvous],
+                                 stdout=logs["client"], stderr=subprocess.STDOUT)
             time.sleep(0.5)  # the client holds the rendezvous and starts logging frames first
             for spec in (rover, driver):
-                ns.popen([*py, "-m", "agrigraph.runner"], env=_node_env(spec),
-                         stdout=logs[spec.id], stderr=subprocess.STDOUT)
+                place.popen([sys.executable, "-m", "agrigraph.runner"], env=_node_env(spec),
+                            stdout=logs[spec.id], stderr=subprocess.STDOUT)
             rc = client.wait(timeout_s)
         finally:
-            ns.stop_processes()
+            place.stop_processes()
             for f in logs.values():
                 f.close()
     if rc != 0 or not out.exists():
         tail = (workdir / "client.log").read_text()[-3000:]
         raise RuntimeError(f"HIL client failed (exit {rc}):\n{tail}")
     result = json.loads(out.read_text())
-    result.update(interfaces=interfaces, namespace=ns.name, frames_log=str(log_path))
+    result.update(interfaces=interfaces, transport=transport, frames_log=str(log_path))
     return result
 
 
-def run_ping(workdir: Path, count: int = 500, nice: int = 0) -> list[float]:
-    """Bare udp_multicast frame round trips [ms] between two processes in a loopback namespace."""
-    out = workdir / "ping.json"
-    prefix = ["nice", "-n", str(nice)] if nice else []
-    with LoopbackNamespace() as ns:
-        ns.popen([*prefix, sys.executable, "-m", "drivers.can.hil", "echo", "--seconds", str(30 + count * 0.01)])
+class HostPlace(ProcessGroup):
+    """Processes on this host (the ``unix`` transport needs no namespace)."""
+
+    def interfaces(self) -> list[str]:
+        """The host's interfaces (the unix bus uses none of them)."""
+        return sorted(name for _, name in socket.if_nameindex())
+
+    def stop_processes(self) -> None:
+        self.stop()
+
+    def __enter__(self) -> HostPlace:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def run_ping(workdir: Path, count: int = 500, transport: str = "udp_multicast") -> list[float]:
+    """Bare frame round trips [ms] between two processes (udp_multicast in a loopback namespace, or unix)."""
+    out = workdir / f"ping-{transport}.json"
+    channel = UDP_MULTICAST_GROUP if transport == "udp_multicast" else f"ping-{os.getpid()}"
+    place = LoopbackNamespace() if transport == "udp_multicast" else HostPlace()
+    args = ["--transport", transport, "--channel", channel]
+    with place:
+        place.popen([sys.executable, "-m", "drivers.can.hil", "echo", "--seconds", str(30 + count * 0.01), *args])
         time.sleep(1.0)
-        ping = ns.popen([*prefix, sys.executable, "-m", "drivers.can.hil", "ping", "--out", str(out),
-                         "--count", str(count)])
+        ping = place.popen([sys.executable, "-m", "drivers.can.hil", "ping", "--out", str(out),
+                            "--count", str(count), *args])
         ping.wait(60 + count * 0.05)
     return json.loads(out.read_text())
 
@@ -266,18 +304,24 @@ def main(argv: list[str] | None = None) -> None:
     c.add_argument("--log", type=Path, required=True)
     c.add_argument("--drive-s", type=float, default=3.0)
     c.add_argument("--trials", type=int, default=3)
+    c.add_argument("--transport", default="udp_multicast")
+    c.add_argument("--channel", default=UDP_MULTICAST_GROUP)
+    c.add_argument("--rendezvous", default=RENDEZVOUS)
     e = sub.add_parser("echo")
     e.add_argument("--seconds", type=float, default=30.0)
     p = sub.add_parser("ping")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--count", type=int, default=500)
+    for sp in (e, p):
+        sp.add_argument("--transport", default="udp_multicast")
+        sp.add_argument("--channel", default=UDP_MULTICAST_GROUP)
     args = parser.parse_args(argv)
     if args.role == "client":
-        client_main(args.out, args.log, args.drive_s, args.trials)
+        client_main(args)
     elif args.role == "echo":
-        echo_main(args.seconds)
+        echo_main(args.seconds, args.transport, args.channel)
     else:
-        ping_main(args.out, args.count)
+        ping_main(args.out, args.count, args.transport, args.channel)
 
 
 if __name__ == "__main__":

@@ -31,12 +31,38 @@ def _ip(*args: str) -> str:
     return result.stdout
 
 
+class ProcessGroup:
+    """Child processes, each in its own session, stopped together: SIGINT, then SIGKILL after a grace time."""
+
+    def __init__(self) -> None:
+        self.processes: list[subprocess.Popen] = []
+
+    def popen(self, argv: list[str], **kwargs: Any) -> subprocess.Popen:
+        """Start ``argv`` in a new session."""
+        proc = subprocess.Popen(argv, start_new_session=True, **kwargs)
+        self.processes.append(proc)
+        return proc
+
+    def stop(self, grace_s: float = 3.0) -> None:
+        """SIGINT every process still running, SIGKILL those that outlive ``grace_s``."""
+        for proc in self.processes:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGINT)
+        for proc in self.processes:
+            try:
+                proc.wait(grace_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+        self.processes.clear()
+
+
 class LoopbackNamespace:
     """A network namespace whose only interface is ``lo``, with the IPv4 multicast route on it."""
 
     def __init__(self, name: str | None = None) -> None:
         self.name = name or f"agrican{os.getpid()}n{next(_sequence)}"
-        self.processes: list[subprocess.Popen] = []
+        self.group = ProcessGroup()
         self.created = False
 
     def create(self) -> None:
@@ -72,23 +98,12 @@ class LoopbackNamespace:
         return ["ip", "netns", "exec", self.name, *argv]
 
     def popen(self, argv: list[str], **kwargs: Any) -> subprocess.Popen:
-        """Start a process inside the namespace (stopped by ``remove``), in its own process group."""
-        proc = subprocess.Popen(self.command(argv), start_new_session=True, **kwargs)
-        self.processes.append(proc)
-        return proc
+        """Start a process inside the namespace (stopped by ``remove``)."""
+        return self.group.popen(self.command(argv), **kwargs)
 
-    def stop_processes(self, grace_s: float = 3.0) -> None:
-        """SIGINT, then SIGKILL after ``grace_s``, for every process started here."""
-        for proc in self.processes:
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGINT)
-        for proc in self.processes:
-            try:
-                proc.wait(grace_s)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-        self.processes.clear()
+    def stop_processes(self) -> None:
+        """Stop every process started in the namespace."""
+        self.group.stop()
 
     def remove(self) -> None:
         """Stop the processes and delete the namespace."""

@@ -22,8 +22,8 @@ class CanDriverParams:
 
     mapping: str = str(ROVER_MAPPING)
     dbc: str = ""                  # overrides the mapping's ``dbc`` when set
-    interface: str = "virtual"     # virtual | udp_multicast | socketcan
-    channel: str = "agrigraph"     # virtual channel, IPv4 multicast group, or can0
+    interface: str = "virtual"     # virtual | unix | udp_multicast | socketcan
+    channel: str = "agrigraph"     # virtual/unix channel name, IPv4 multicast group, or can0
     port: int = UDP_MULTICAST_PORT
     bitrate: int = 500_000
     poll_rate_hz: float = 200.0

@@ -1,6 +1,7 @@
-"""Hardware-in-the-loop: driver and simulated rover as separate processes on udp_multicast in a lo-only netns.
+"""Hardware-in-the-loop: driver and simulated rover as separate processes, over udp_multicast in a
+lo-only netns and over the unix datagram bus.
 
-One scenario run (module fixture): cmd_vel over Zenoh -> MotionCommand frames -> the rover moves ->
+One scenario run per transport (module fixture): cmd_vel over Zenoh -> MotionCommand frames -> the rover moves ->
 feedback frames -> odometry messages; bad frames injected; commands stop (watchdog). The CAN traffic
 is captured independently with python-can's own ``can.Logger`` (BLF) and decoded here with cantools.
 """
@@ -19,16 +20,18 @@ from drivers.can.bus import CanBusUnavailable, non_loopback_interfaces, open_bus
 from drivers.can.hil import run_loopback
 from drivers.can.netns import LoopbackNamespace, namespaces
 
-pytestmark = pytest.mark.skipif(os.geteuid() != 0 or shutil.which("ip") is None,
-                                reason="HIL loopback needs root and iproute2 to create a network namespace")
+needs_netns = pytest.mark.skipif(os.geteuid() != 0 or shutil.which("ip") is None,
+                                 reason="udp_multicast HIL needs root and iproute2 to create a network namespace")
 TRIALS = 3
 
 
-@pytest.fixture(scope="module")
-def hil(tmp_path_factory):
-    return run_loopback(tmp_path_factory.mktemp("hil"), drive_s=3.0, trials=TRIALS, timeout_s=150.0)
+@pytest.fixture(scope="module", params=[pytest.param("udp_multicast", marks=needs_netns), "unix"])
+def hil(request, tmp_path_factory):
+    return run_loopback(tmp_path_factory.mktemp("hil"), transport=request.param, drive_s=2.5, trials=TRIALS,
+                        timeout_s=150.0)
 
 
+@needs_netns
 def test_namespace_holds_only_lo_and_is_removed_afterwards():
     with LoopbackNamespace() as ns:
         assert ns.interfaces() == ["lo"]
@@ -37,6 +40,7 @@ def test_namespace_holds_only_lo_and_is_removed_afterwards():
     assert ns.name not in namespaces()
 
 
+@needs_netns
 def test_udp_multicast_is_refused_in_the_host_namespace():
     if not non_loopback_interfaces():
         pytest.skip("this host namespace has only lo; the refusal cannot be provoked")
@@ -45,7 +49,8 @@ def test_udp_multicast_is_refused_in_the_host_namespace():
 
 
 def test_commands_move_the_rover_and_odometry_matches_ground_truth(hil):
-    assert hil["interfaces"] == ["lo"]
+    if hil["transport"] == "udp_multicast":
+        assert hil["interfaces"] == ["lo"]
     truth_x, truth_y = hil["truth"][-1][1:]
     assert math.hypot(truth_x, truth_y) > 1.0  # it really drove
     _, _, x, y, *_ = hil["odom"][-1]
@@ -67,7 +72,10 @@ def test_bad_frames_are_counted_and_nothing_crashed(hil):
     for reason, n in hil["injected"].items():
         assert driver[reason] == n, reason
     assert driver["handler_errors"] == 0 and driver["decode_errors"] == 0 and rover["handler_errors"] == 0
-    assert driver["own_frames"] >= driver["frames_sent"] - 2  # udp_multicast echoes our own frames: filtered
+    if hil["transport"] == "udp_multicast":  # it echoes our own frames: filtered and counted
+        assert driver["own_frames"] >= driver["frames_sent"] - 2
+    else:
+        assert driver.get("own_frames", 0) == 0
     assert rover["commands"] > 100 and rover.get("bad_commands", 0) == 0
 
 
