@@ -114,7 +114,10 @@ class FieldConfig:
                              "non-negative weights with a positive sum")
         if 2 * self.headland_m >= lx or 2 * self.border_m >= ly:
             raise ValueError("FieldConfig: headland/border leave no room for rows")
-        Datum(self.datum_lat, self.datum_lon, self.datum_alt)  # validates
+        try:
+            Datum(self.datum_lat, self.datum_lon, self.datum_alt)
+        except ValueError as exc:
+            raise ValueError(f"FieldConfig.datum_lat/datum_lon/datum_alt: {exc}") from None
 
     @property
     def row_spacing(self) -> float:

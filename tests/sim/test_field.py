@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from nodes.sim.field import CROP_LAYOUTS, SPECIES, WEEDS, Field, FieldConfig
 
@@ -113,3 +115,30 @@ def test_bad_config_and_queries_raise() -> None:
         f.height(np.nan, 0.0)
     assert FieldConfig(crop="sugarbeet").crop == "sugar_beet"
     assert f.plants_in(-50, -40, 0, 10) == []  # outside the field: no plants, no error
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31), crop=st.sampled_from(sorted(CROP_LAYOUTS)),
+       missing=st.floats(0.0, 1.0), density=st.floats(0.0, 5.0), radius=st.floats(0.05, 1.0),
+       x0=st.floats(-10.0, 40.0), w=st.floats(0.0, 6.0), y0=st.floats(-10.0, 20.0), h=st.floats(0.0, 6.0))
+def test_any_valid_config_and_window_gives_plants_inside(seed: int, crop: str, missing: float, density: float,
+                                                         radius: float, x0: float, w: float, y0: float,
+                                                         h: float) -> None:
+    f = Field(FieldConfig(seed=seed, crop=crop, size_m=(30.0, 10.0), missing_prob=missing,
+                          weed_density_per_m2=density, weed_cluster_radius_m=radius))
+    p = f.plant_arrays_in(x0, x0 + w, y0, y0 + h)
+    assert np.all((p.x >= x0) & (p.x <= x0 + w) & (p.y >= y0) & (p.y <= y0 + h))
+    assert np.all((p.x >= 0) & (p.x <= 30) & (p.y >= 0) & (p.y <= 10))
+    assert np.all(np.isfinite(p.growth)) and np.all((p.growth >= 0.05) & (p.growth <= 1.0))
+    s = f.stones_in(x0, x0 + w, y0, y0 + h)
+    assert s.shape[1] == 3 and np.all(s[:, 2] > 0)
+
+
+@pytest.mark.parametrize(("bad", "named"), [
+    ({"relief_m": float("nan")}, "relief_m"), ({"growth": -0.1}, "growth"),
+    ({"plant_spacing_m": 0.0}, "plant_spacing_m"), ({"weed_cluster_size": 0.5}, "weed_cluster_size"),
+    ({"stone_radius_m": -1.0}, "stone_radius_m"), ({"headland_m": 40.0}, "headland"),
+    ({"datum_lat": 123.0}, "datum_lat"), ({"size_m": (10.0, -1.0)}, "size_m")])
+def test_each_bad_value_is_named(bad: dict, named: str) -> None:
+    with pytest.raises(ValueError, match=named):
+        FieldConfig(**bad)
