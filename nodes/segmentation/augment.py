@@ -30,15 +30,17 @@ def flip_rotate(image: np.ndarray, labels: np.ndarray, rng: np.random.Generator)
     return np.ascontiguousarray(image), np.ascontiguousarray(labels)
 
 
-def brightness(image: np.ndarray, rng: np.random.Generator, spread: float = 0.2) -> np.ndarray:
-    """Scale all bands by one random gain and each band by a smaller one (illumination change)."""
-    gain = rng.uniform(1 - spread, 1 + spread) * rng.uniform(1 - spread / 4, 1 + spread / 4, image.shape[-1])
+def brightness(image: np.ndarray, rng: np.random.Generator, spread: float = 0.2,
+               band_spread: float = 0.05) -> np.ndarray:
+    """Scale all bands by one random gain (``spread``) and each band by its own (``band_spread``):
+    illumination and sensor-response changes."""
+    gain = rng.uniform(1 - spread, 1 + spread) * rng.uniform(1 - band_spread, 1 + band_spread, image.shape[-1])
     return np.clip(image.astype(np.float32) * gain, 0, 255)
 
 
-def augmented_crop(image: np.ndarray, labels: np.ndarray, size: int,
-                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def augmented_crop(image: np.ndarray, labels: np.ndarray, size: int, rng: np.random.Generator,
+                   band_spread: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     """All augmentations in sequence: float32 HxWxC in [0, 255] and uint8 labels."""
     img, lab = random_crop(image, labels, size, rng)
     img, lab = flip_rotate(img, lab, rng)
-    return brightness(img, rng), lab
+    return brightness(img, rng, band_spread=band_spread), lab

@@ -53,6 +53,8 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch", type=int, default=8)
     p.add_argument("--crop", type=int, default=384, help="training crop side at full resolution (pixel model)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--band-jitter", type=float, default=0.05,
+                   help="per-band random gain in augmentation (default 0.05; synthetic-to-real: 0.25)")
     p.add_argument("--mix", nargs="+", type=float, help="sampling weight of each --data folder (default: equal)")
     p.add_argument("--limit", nargs="+", type=int,
                    help="use at most N images of each --data folder (chosen with --seed; 0 = all)")
@@ -88,7 +90,7 @@ def run_train(args: argparse.Namespace) -> int:
         print(f"{root}: {len(ids)} {fmt} images", file=sys.stderr)
     kind = "blob" if args.model == "blob" else "pixel"
     cfg = TrainConfig(kind=kind, layout=args.layout, epochs=args.epochs, steps=args.steps, batch=args.batch,
-                      crop=args.crop, seed=args.seed, threads=args.threads)
+                      crop=args.crop, seed=args.seed, band_jitter=args.band_jitter, threads=args.threads)
     checkpoint = args.out.with_suffix(".ckpt")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     bar = progress(range(cfg.epochs), total=cfg.epochs, desc=f"train {args.model}")
@@ -117,8 +119,8 @@ def add_eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", required=True, type=Path)
     p.add_argument("--format", choices=("cwfid", "agrigraph"), help="default: detected from the folder")
     p.add_argument("--model", default="pixel", help=f"{', '.join(MODEL_NAMES)} or a weights file")
-    p.add_argument("--mode", default="blob", choices=("blob", "grid"),
-                   help="for blob models: blob voting or plain cNet grid labels")
+    p.add_argument("--mode", default="blob", choices=("blob", "grid", "dense"),
+                   help="for blob models: blob voting, plain cNet grid labels, or cNet on every pixel")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     _add_selection(p)
@@ -141,6 +143,41 @@ def run_eval(args: argparse.Namespace) -> int:
     samples = (datasets.load(args.data, fmt, model.layout, [i])[0] for i in ids)
     result = evaluate(model, progress(samples, total=len(ids), desc="eval"), blobs=isinstance(model, BlobSegmenter))
     result.update({"model": str(args.model), "ids": ids, "format": fmt})
+    if args.json:
+        print_json(result)
+    else:
+        print(json.dumps(result, indent=2, sort_keys=True))
+    return 0
+
+
+def add_vegetation_args(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``eval vegetation``."""
+    p.add_argument("--data", required=True, type=Path)
+    p.add_argument("--format", choices=("cwfid", "agrigraph"))
+    p.add_argument("--model", default="blob", help="blob model whose sNet is compared")
+    p.add_argument("--thresholds", nargs="+", type=float, default=[0.0, 0.1, 0.15, 0.2, 0.25, 0.3])
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--json", action="store_true")
+    _add_selection(p)
+
+
+def run_vegetation(args: argparse.Namespace) -> int:
+    """Vegetation detection: NDVI thresholds vs sNet vs NDVI + sNet (thesis Table 2.2)."""
+    import torch
+
+    from nodes.segmentation import datasets
+    from nodes.segmentation.evaluate import vegetation_table
+    from nodes.segmentation.segmenters import BlobSegmenter, load
+
+    torch.set_num_threads(args.threads)
+    fmt = args.format or datasets.detect_format(args.data)
+    model = load(args.model)
+    if not isinstance(model, BlobSegmenter):
+        raise SystemExit(f"error: {args.model} is not a blob model (it has no sNet)")
+    ids = _ids(args.data, fmt, args, held_out=True)
+    samples = (datasets.load(args.data, fmt, model.layout, [i])[0] for i in ids)
+    result = {**vegetation_table(model, progress(samples, total=len(ids), desc="eval"), args.thresholds),
+              "ids": ids, "model": str(args.model)}
     if args.json:
         print_json(result)
     else:
@@ -192,5 +229,7 @@ def register(commands: Commands) -> None:
                  help="train the pixel-wise network or the sNet/cNet pipeline on real and/or synthetic images")
     commands.add("eval segmentation", run_eval, configure=add_eval_args,
                  help="evaluate a segmentation model on labelled images (IoU, accuracy, time)")
+    commands.add("eval vegetation", run_vegetation, configure=add_vegetation_args,
+                 help="vegetation detection: NDVI thresholds vs sNet (thesis Table 2.2)")
     commands.add("data summarize", run_summarize, configure=add_summarize_args,
                  help="choose K representative training images (bag of words + lazy greedy coverage)")

@@ -40,3 +40,51 @@ def evaluate(model: PixelSegmenter | BlobSegmenter, samples: Iterable[Sample], b
     if blobs:
         out.update(blob_scores(outcomes))
     return out
+
+
+def _counts(truth: np.ndarray, pred: np.ndarray) -> np.ndarray:
+    return np.array([(truth & pred).sum(), pred.sum(), truth.sum()], dtype=np.int64)
+
+
+def _detection(c: np.ndarray) -> dict:
+    tp, predicted, actual = (float(v) for v in c)
+    union = predicted + actual - tp
+    return {"precision": tp / predicted if predicted else float("nan"),
+            "recall": tp / actual if actual else float("nan"),
+            "iou": tp / union if union else float("nan")}
+
+
+def vegetation_table(model: BlobSegmenter, samples: Iterable[Sample], thresholds: list[float]) -> dict:
+    """Vegetation detection (thesis Table 2.2): NDVI at each threshold, sNet alone, NDVI + sNet.
+
+    Precision, recall and IoU of the vegetation pixels (crop or weed), pooled over images,
+    at full resolution (sNet masks upsampled from its 1/snet_factor grid).
+    """
+    import torch
+    from torch.nn import functional as F
+
+    from nodes.segmentation.segmenters import band_index, to_tensor, upsample_nearest
+    from nodes.segmentation.vegetation import ndvi
+
+    counts: dict[str, np.ndarray] = {}
+    n = 0
+    for s in samples:
+        truth = s.labels > 0
+        index = ndvi(s.image[..., band_index(s.layout, "r")], s.image[..., band_index(s.layout, "nir")])
+        masks = {f"ndvi>{t:g}": index > t for t in thresholds}
+        with torch.inference_mode():
+            x = F.avg_pool2d(to_tensor(s.image), model.params.snet_factor, ceil_mode=True)
+            half = model.snet.patch_size // 2
+            logits = model.snet.dense(F.pad(x, (half,) * 4, mode="replicate"))[0]
+            snet_only = (logits[1] > logits[0]).numpy()
+            both = model.vegetation(s.image, x)
+        f = model.params.snet_factor
+        masks["snet"] = upsample_nearest(snet_only, f, truth.shape)
+        masks[f"ndvi>{model.params.ndvi_threshold:.3g}+snet"] = upsample_nearest(both, f, truth.shape) & (
+            index > model.params.ndvi_threshold)
+        for name, mask in masks.items():
+            counts[name] = counts.get(name, 0) + _counts(truth, mask)
+        n += 1
+    if n == 0:
+        raise ValueError("no images to evaluate")
+    return {"images": n, "methods": {name: _detection(c) for name, c in counts.items()}}

@@ -2,7 +2,8 @@
 
 * ``PixelSegmenter`` — the pixel-wise encoder-decoder (models ``pixel``, ``pixel-synth``).
 * ``BlobSegmenter`` — NDVI + sNet vegetation, cNet on a grid, blob voting (model ``blob``);
-  with ``mode="grid"`` the cNet grid labels are used as they are (thesis Table 2.3).
+  ``mode="grid"`` uses the cNet grid labels as they are and ``mode="dense"`` runs cNet on
+  every pixel (the pixel-wise / grid / blob-wise comparison of thesis Table 2.3).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from nodes.segmentation.vegetation import ndvi
 from nodes.segmentation.voting import blob_vote
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
+BLOB_MODES = ("blob", "grid", "dense")
 
 
 @dataclass
@@ -118,8 +120,8 @@ class BlobSegmenter:
         bands = check_layout(layout)
         if "nir" not in bands or "r" not in bands:
             raise ValueError(f"the blob pipeline needs red and NIR bands (NDVI); layout {layout!r} has {bands}")
-        if mode not in ("blob", "grid"):
-            raise ValueError(f"mode must be 'blob' or 'grid', got {mode!r}")
+        if mode not in BLOB_MODES:
+            raise ValueError(f"mode must be one of {BLOB_MODES}, got {mode!r}")
         self.snet, self.cnet = s_net.eval(), c_net.eval()
         self.layout, self.params, self.mode = layout, params, mode
 
@@ -135,13 +137,15 @@ class BlobSegmenter:
         return candidates & (logits[0, 1] > logits[0, 0]).numpy()
 
     def cnet_probs(self, image: np.ndarray, shape: tuple[int, int]) -> torch.Tensor:
-        """cNet class probabilities on its grid, bilinearly resampled to ``shape``: 1 x 3 x h x w."""
+        """cNet class probabilities on its grid (every pixel in ``dense`` mode), bilinearly
+        resampled to ``shape``: 1 x 3 x h x w."""
         p = self.params
         x = _pool(to_tensor(image), p.cnet_factor)
-        half, s = self.cnet.patch_size // 2, self.cnet.stride
+        half = self.cnet.patch_size // 2
+        s = 1 if self.mode == "dense" else self.cnet.stride
         x = F.pad(x, (half, half + s, half, half + s), mode="replicate")
-        probs = torch.softmax(self.cnet.grid(x), dim=1)
-        # grid cell i is centred on pixel i*s of the 1/cnet_factor image; map the centres of
+        probs = torch.softmax(self.cnet.dense(x) if self.mode == "dense" else self.cnet.grid(x), dim=1)
+        # cell i is centred on pixel i*s of the 1/cnet_factor image; map the centres of
         # the 1/snet_factor pixels into grid coordinates and sample bilinearly
         gh, gw = probs.shape[-2:]
         ratio = p.snet_factor / p.cnet_factor
@@ -162,14 +166,17 @@ class BlobSegmenter:
         x = _pool(to_tensor(image), p.snet_factor)
         veg = self.vegetation(image, x)
         probs = self.cnet_probs(image, veg.shape)[0].numpy()
-        if self.mode == "grid":
+        if self.mode in ("grid", "dense"):
             labels = np.where(veg, probs.argmax(axis=0), 0).astype(np.uint8)
             score = np.where(labels > 0, probs.max(axis=0), 0).astype(np.float32)
         else:
             labels, score = blob_vote(veg, probs, p.min_area)
         shape = image.shape[:2]
-        return Segmentation(upsample_nearest(labels, p.snet_factor, shape),
-                            upsample_nearest(score, p.snet_factor, shape))
+        labels = upsample_nearest(labels, p.snet_factor, shape)
+        red = image[..., band_index(self.layout, "r")].astype(np.float32)
+        nir = image[..., band_index(self.layout, "nir")].astype(np.float32)
+        labels = np.where(nir - red > p.ndvi_threshold * (nir + red), labels, 0).astype(np.uint8)  # NDVI
+        return Segmentation(labels, upsample_nearest(score, p.snet_factor, shape))
 
 
 def save(path: Path, model: PixelSegmenter | BlobSegmenter, meta: dict) -> None:

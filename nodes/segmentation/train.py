@@ -40,6 +40,7 @@ class TrainConfig:
     width: int = 16
     factor: int = 8
     threads: int = 1
+    band_jitter: float = 0.05    # per-band gain augmentation (larger for synthetic-to-real)
 
     def __post_init__(self) -> None:
         if self.kind not in ("pixel", "blob"):
@@ -53,7 +54,8 @@ class TrainConfig:
 class CropSampler:
     """Random augmented crops from several sample sets drawn with probabilities ``mix``."""
 
-    def __init__(self, sources: list[list[Sample]], mix: list[float], rng: np.random.Generator) -> None:
+    def __init__(self, sources: list[list[Sample]], mix: list[float], rng: np.random.Generator,
+                 band_jitter: float = 0.05) -> None:
         if len(sources) != len(mix) or not sources:
             raise ValueError(f"{len(sources)} sources but {len(mix)} mix weights")
         if any(not s for s in sources):
@@ -62,6 +64,7 @@ class CropSampler:
         if np.any(weights < 0) or weights.sum() <= 0:
             raise ValueError(f"mix weights must be >= 0 with a positive sum, got {mix}")
         self.sources, self.p, self.rng = sources, weights / weights.sum(), rng
+        self.band_jitter = band_jitter
 
     def batch(self, n: int, size: int) -> tuple[torch.Tensor, torch.Tensor]:
         """N x C x size x size images in [0, 1] and N x size x size int64 labels."""
@@ -69,7 +72,7 @@ class CropSampler:
         for _ in range(n):
             source = self.sources[self.rng.choice(len(self.sources), p=self.p)]
             sample = source[self.rng.integers(len(source))]
-            img, lab = augmented_crop(sample.image, sample.labels, size, self.rng)
+            img, lab = augmented_crop(sample.image, sample.labels, size, self.rng, self.band_jitter)
             imgs.append(img)
             labs.append(lab)
         x = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).float().div_(255.0)
@@ -130,7 +133,7 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     torch.set_num_threads(cfg.threads)
     net = PixelNet(len(check_layout(cfg.layout)), width=cfg.width, factor=cfg.factor).train()
     s = net.out_stride
-    sampler = CropSampler([downscale(src, s) for src in sources], mix, np.random.default_rng(cfg.seed))
+    sampler = CropSampler([downscale(src, s) for src in sources], mix, np.random.default_rng(cfg.seed), cfg.band_jitter)
     weight = class_weights(sources)
     size = cfg.crop // net.multiple * net.multiple // s
 
@@ -166,12 +169,12 @@ def train_blob(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     """Train sNet (vegetation vs not) and cNet (soil/crop/weed) on their downscaled crops."""
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
-    params = params or BlobParams()
+    params = params or BlobParams(ndvi_threshold=ndvi_gate(sources, cfg.layout))
     channels = len(check_layout(cfg.layout))
     s_net, c_net = snet(channels), cnet(channels)
     rng = np.random.default_rng(cfg.seed)
-    s_sampler = CropSampler([downscale(src, params.snet_factor) for src in sources], mix, rng)
-    c_sampler = CropSampler([downscale(src, params.cnet_factor) for src in sources], mix, rng)
+    s_sampler = CropSampler([downscale(src, params.snet_factor) for src in sources], mix, rng, cfg.band_jitter)
+    c_sampler = CropSampler([downscale(src, params.cnet_factor) for src in sources], mix, rng, cfg.band_jitter)
     w3 = class_weights(sources)
     w2 = torch.tensor([1.0, float(w3[1:].mean())])
     s_crop = s_net.patch_size + 63

@@ -61,6 +61,11 @@ def test_train_eval_summarize(folder, tmp_path, capsys):
                  "--json"]) == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert result["images"] == 1 and "blob_ma" not in result
+    assert _run(["eval", "vegetation", "--data", str(folder), "--model", str(blob), "--thresholds", "0.1", "0.5",
+                 "--json"]) == 0
+    veg = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert veg["images"] == 4 and {"ndvi>0.1", "ndvi>0.5", "snet"} <= set(veg["methods"])
+    assert veg["methods"]["ndvi>0.1"]["recall"] == 1.0      # the disks have NDVI 0.74, soil 0
     out = tmp_path / "summary.json"
     assert _run(["data", "summarize", "--data", str(folder), "--k", "2", "--words", "4", "--model", str(blob),
                  "--out", str(out)]) == 0

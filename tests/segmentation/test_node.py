@@ -9,9 +9,8 @@ from nodes.segmentation.detections import pixel_to_ground
 from nodes.segmentation.images import encode
 from nodes.segmentation.node import Segmentation
 from nodes.segmentation.pixelnet import PixelNet
-from nodes.segmentation.segmenters import PixelSegmenter
+from nodes.segmentation.segmenters import PixelSegmenter, save
 from nodes.segmentation.segmenters import Segmentation as Result
-from nodes.segmentation.segmenters import save
 
 H, W = 48, 64
 
@@ -50,7 +49,7 @@ def test_pair_gives_label_image_and_detections(weights):
 
 
 def _bad_messages():
-    rgb, nir = _pair(7)
+    rgb, _ = _pair(7)
     wrong_enc = encode(np.zeros((H, W), np.uint8), "mono8", 7, "cam")
     wrong_enc.encoding = "16UC1"
     truncated = encode(np.zeros((H, W, 3), np.uint8), "rgb8", 7, "cam")
