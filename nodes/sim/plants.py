@@ -66,17 +66,19 @@ def _check(plant: PlantInstance) -> None:
     species_look(plant.species)
 
 
-def _leaf(species: str, length: float, heading: float, growth: float, rng: np.random.Generator) -> list[Leaf]:
-    """The leaf parts of one leaf of ``species`` (plant-local, before the plant's yaw)."""
+def _leaves(species: str, length: np.ndarray, heading: np.ndarray, growth: float, rng: np.random.Generator
+            ) -> list[Leaf]:
+    """The leaf parts of K leaves of ``species`` in one batch (plant-local, before the plant's yaw)."""
+    k = len(length)
     if species == "sugar_beet":
-        return simple_leaves(length, length * rng.uniform(0.5, 0.65), "ovate", heading,
-                             rng.uniform(0.35, 0.8), 0.06, rng.uniform(0.04, 0.1), rng)
-    if species == "carrot":  # feathery compound leaf; the first (cotyledon) leaves are simple
+        return simple_leaves(length, length * rng.uniform(0.5, 0.65, k), "ovate", heading,
+                             rng.uniform(0.35, 0.8, k), 0.06, rng.uniform(0.04, 0.1, k), rng)
+    if species == "carrot":  # feathery compound leaves; the first (cotyledon) leaves are simple
         if growth < 0.12:
             return simple_leaves(length, length * 0.12, "linear", heading, 0.5, 0.08, 0.08, rng, n_links=6)
-        return pinnate_leaves(length, length * 0.42, length * rng.uniform(0.06, 0.1), heading,
-                              rng.uniform(0.3, 0.6), 0.12, 0.06, rng, pairs=int(rng.integers(3, 6)),
-                              rachis_width=max(0.0008, length * 0.025), leaflet_angle=rng.uniform(0.6, 1.0),
+        return pinnate_leaves(length, length * 0.42, length * rng.uniform(0.06, 0.1, k), heading,
+                              float(rng.uniform(0.3, 0.6)), 0.12, 0.06, rng, pairs=int(rng.integers(3, 6)),
+                              rachis_width=np.maximum(0.0008, length * 0.025), leaflet_angle=rng.uniform(0.6, 1.0),
                               order=2 if growth > 0.55 else 1)
     if species == "matricaria":  # chamomile-like weed: finely divided, twice pinnate
         return pinnate_leaves(length, length * 0.35, length * 0.06, heading, 0.25, 0.15, 0.05, rng,
@@ -84,13 +86,13 @@ def _leaf(species: str, length: float, heading: float, growth: float, rng: np.ra
                               order=2 if growth > 0.3 else 1)
     if species == "capsella":  # rosette; young leaves are entire, later ones lobed
         lobes = 0 if growth < 0.3 else int(rng.integers(2, 5))
-        return simple_leaves(length, length * rng.uniform(0.3, 0.45), "spatulate", heading,
-                             rng.uniform(0.05, 0.25), 0.08, 0.03, rng, lobes=lobes, lobe_depth=0.45)
-    if species == "galium":  # a stem with whorls of 6-8 narrow leaves at its nodes
-        return _galium_shoot(length, heading, rng)
+        return simple_leaves(length, length * rng.uniform(0.3, 0.45, k), "spatulate", heading,
+                             rng.uniform(0.05, 0.25, k), 0.08, 0.03, rng, lobes=lobes, lobe_depth=0.45)
+    if species == "galium":  # shoots: a stem with whorls of 6-8 narrow leaves at its nodes
+        return [part for size, head in zip(length, heading, strict=True) for part in _galium_shoot(size, head, rng)]
     if species == "grass":
-        return simple_leaves(length, length * rng.uniform(0.03, 0.05), "linear", heading,
-                             rng.uniform(0.5, 1.0), 0.1, rng.uniform(0.1, 0.2), rng, n_links=12)
+        return simple_leaves(length, length * rng.uniform(0.03, 0.05, k), "linear", heading,
+                             rng.uniform(0.5, 1.0, k), 0.1, rng.uniform(0.1, 0.2, k), rng, n_links=12)
     raise ValueError(f"no leaf model for species {species!r}")
 
 
@@ -122,18 +124,22 @@ def plant_leaves(plant: PlantInstance) -> tuple[Leaf, ...]:
     count = round(look.leaves[0] + (look.leaves[1] - look.leaves[0]) * g)
     base_len = look.leaf_length[0] + (look.leaf_length[1] - look.leaf_length[0]) * g
     per_layer = max(1, int(np.ceil(count / look.layers)))
-    parts: list[Leaf] = []
     golden = np.pi * (3.0 - np.sqrt(5.0))
-    for i in range(count):
-        layer = i // per_layer
-        # outer (older) layers are longer; inner layers rotated by the golden angle
-        size = base_len * (1.0 - 0.22 * layer) * rng.uniform(0.85, 1.15)
-        heading = 2.0 * np.pi * (i % per_layer) / per_layer + layer * golden + rng.normal(0.0, 0.2)
-        parts += _leaf(plant.species, size, heading, g, rng)
+    i = np.arange(count)
+    layer = i // per_layer
+    # outer (older) layers are longer; inner layers rotated by the golden angle
+    sizes = base_len * (1.0 - 0.22 * layer) * rng.uniform(0.85, 1.15, count)
+    headings = 2.0 * np.pi * (i % per_layer) / per_layer + layer * golden + rng.normal(0.0, 0.2, count)
+    parts = _leaves(plant.species, sizes, headings, g, rng)
     c, s = np.cos(plant.yaw), np.sin(plant.yaw)
     rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     offset = np.array([plant.x, plant.y, 0.0])
-    return tuple(Leaf(p.outline @ rot.T + offset, p.chain @ rot.T + offset, p.half_width) for p in parts)
+    # one matrix product for all parts, split back into per-part views
+    outlines = np.split(np.concatenate([p.outline for p in parts]) @ rot.T + offset,
+                        np.cumsum([len(p.outline) for p in parts])[:-1])
+    chains = np.split(np.concatenate([p.chain for p in parts]) @ rot.T + offset,
+                      np.cumsum([len(p.chain) for p in parts])[:-1])
+    return tuple(Leaf(o, c, p.half_width) for o, c, p in zip(outlines, chains, parts, strict=True))
 
 
 def plant_reflectance(plant: PlantInstance) -> np.ndarray:
