@@ -192,11 +192,12 @@ def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_ra
     s = _PROFILE_STEP_M * np.arange(n_s)
     used = np.unique(bins)
     phi_u = used * (2 * np.pi / _AZ_BINS) - np.pi
-    profiles = np.empty((_AZ_BINS, n_s))
+    profiles = np.zeros((_AZ_BINS, n_s))
     profiles[used] = ground(origin[0] + np.cos(phi_u)[:, None] * s, origin[1] + np.sin(phi_u)[:, None] * s)
-    # A ray can only cross the terrain while it is inside the band of terrain heights [zlo, zhi].
+    # A ray can only cross the terrain while it is inside the band of heights [zlo, zhi] its
+    # azimuth bin's profile takes (with a margin for the bin width).
     slope = dirs[:, 2] / horiz
-    zlo, zhi = float(grid.z.min()) - 0.05, float(grid.z.max()) + 0.05
+    zlo, zhi = profiles.min(axis=1)[bins] - 0.05, profiles.max(axis=1)[bins] + 0.05
     with np.errstate(divide="ignore"):
         s_cap = np.where(slope > 0, (zhi - origin[2]) / slope,
                          np.where(slope < 0, (origin[2] - zlo) / -slope, np.inf))
