@@ -20,6 +20,7 @@ from nodes.sim.soil import SoilLook, clod_shading, soil_reflectance, upsample
 
 SOIL, CROP, WEED = 0, 1, 2
 _STEP = 4  # soil model resolution: every 4th pixel, bilinearly upsampled
+_BAND = 48  # rows per stripe of the final composition
 
 
 @dataclass(frozen=True)
@@ -312,6 +313,39 @@ def _blur(img: np.ndarray) -> None:
     img[:, 1:-1] += t
 
 
+def _soil_rows(coarse: np.ndarray, lo: int, hi: int, width: int) -> np.ndarray:
+    """Rows ``lo..hi-1`` of the bilinear upsampling of a coarse (every ``_STEP``-th pixel) grid."""
+    c0 = max(0, min(lo // _STEP, coarse.shape[0] - 2))
+    sub = coarse[c0 : (hi - 1) // _STEP + 2]
+    return upsample(sub, (hi - c0 * _STEP, width), _STEP)[lo - c0 * _STEP :]
+
+
+def _develop(soil_dn: np.ndarray, pix: np.ndarray, veg_dn: np.ndarray, noise: np.ndarray | None,
+             noise_gain: np.float32, blur: bool, rgb: np.ndarray, nir: np.ndarray) -> None:
+    """Compose the four bands in stripes of ``_BAND`` rows (cache-sized): soil, leaves, noise, blur, 8 bit.
+
+    Each stripe carries one halo row on either side so the 3x3 blur equals the full-image one.
+    """
+    h, w = nir.shape
+    for r0 in range(0, h, _BAND):
+        r1 = min(h, r0 + _BAND)
+        lo, hi = max(0, r0 - 1), min(h, r1 + 1)
+        a, b = np.searchsorted(pix, [lo * w, hi * w])
+        local = pix[a:b] - lo * w
+        for ch in range(4):
+            buf = _soil_rows(soil_dn[ch], lo, hi, w)
+            buf.ravel()[local] = veg_dn[ch, a:b]
+            if noise is not None:
+                buf += noise[ch, lo:hi] * noise_gain
+            if blur:  # after the noise: sensor grain is a little correlated, as in the JAI images
+                _blur(buf)
+            out = np.clip(buf[r0 - lo : r1 - lo], 0, 255)
+            if ch < 3:
+                rgb[r0:r1, :, ch] = out
+            else:
+                nir[r0:r1] = out
+
+
 def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: int, light: Light, soil: SoilLook,
             response: CameraResponse, noise_seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Digital numbers (RGB HxWx3, NIR HxW, uint8), labels and canopy height of a projected scene.
@@ -337,28 +371,23 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     vig_veg = _vignette(painted.pix // shape[1], painted.pix % shape[1], shape, response.vignetting)
     veg_irr = painted.shade * vig_veg * light.intensity
     table = np.stack([plant_reflectance(p) for p in visible]) if visible else np.zeros((0, 4))
-    rng = np.random.default_rng([int(noise_seed) & 0xFFFFFFFF, 17])
+    # per band: soil DN on the coarse grid and vegetation DN per pixel; the uniform noise bytes (std 73.9)
+    # have their mean 127.5 folded into the offset, + 0.5 rounds to nearest
+    noise_gain = np.float32(response.noise_std / 73.9)
+    bias = 0.5 - 127.5 * float(noise_gain)
+    soil_dn = np.stack([response.offset[ch] + bias + response.gain[ch] * refl[..., ch] * lit_band[ch]
+                        for ch in range(4)]).astype(np.float32)
+    leaf = table[painted.owner].T * veg_irr  # (4, N)
+    leaf[:3] *= painted.visible
+    veg_dn = np.asarray(response.offset)[:, None] + bias + np.asarray(response.gain)[:, None] * leaf
+    veg_dn = veg_dn.astype(np.float32)
+    noise = None
+    if response.noise_std > 0:
+        rng = np.random.default_rng([int(noise_seed) & 0xFFFFFFFF, 17])
+        noise = np.frombuffer(rng.bytes(4 * shape[0] * shape[1]), np.uint8).reshape(4, *shape)
     rgb = np.empty((*shape, 3), np.uint8)
     nir = np.empty(shape, np.uint8)
-    for ch in range(4):
-        gain, offset = response.gain[ch], response.offset[ch]
-        img = upsample((offset + gain * refl[..., ch] * lit_band[ch]).astype(np.float32), shape, _STEP)
-        leaf = table[painted.owner, ch] * veg_irr
-        img.ravel()[painted.pix] = offset + gain * (leaf if ch == 3 else leaf * painted.visible)
-        if response.noise_std > 0:
-            # uniform bytes (std 73.9): after the 3x3 blur the grain is close to Gaussian
-            noise = np.frombuffer(rng.bytes(img.size), np.uint8).reshape(shape).astype(np.float32)
-            noise -= np.float32(127.5)
-            noise *= np.float32(response.noise_std / 73.9)
-            img += noise
-        if response.blur:  # after the noise: sensor grain is a little correlated, as in the JAI images
-            _blur(img)
-        img += np.float32(0.5)  # round to nearest
-        np.clip(img, 0, 255, out=img)
-        if ch < 3:
-            rgb[..., ch] = img
-        else:
-            nir[...] = img
+    _develop(soil_dn, painted.pix, veg_dn, noise, noise_gain, response.blur, rgb, nir)
     return rgb, nir, painted.labels, painted.height
 
 
