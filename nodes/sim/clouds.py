@@ -220,19 +220,22 @@ def measure(repeats: int = 3) -> dict[str, float]:
     import time
 
     world = Field()
-    uav_t, ugv_t, uav_n, ugv_n = [], [], [], []
+    uav_t, ugv_t, uav_c, ugv_c, uav_n, ugv_n = [], [], [], [], [], []
     for k in range(repeats):
         x0 = 20.0 + 13.0 * k
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         uav = uav_cloud(world, (x0, x0 + 12.0, 8.0, 20.0), seed=k)
         uav_t.append(time.perf_counter() - start)
-        start = time.perf_counter()
+        uav_c.append(time.process_time() - start_cpu)
+        start, start_cpu = time.perf_counter(), time.process_time()
         ugv = ugv_cloud(world, (x0 + 4.0, x0 + 8.0, 12.8, 15.2), seed=k)
         ugv_t.append(time.perf_counter() - start)
+        ugv_c.append(time.process_time() - start_cpu)
         uav_n.append(len(uav.xyz))
         ugv_n.append(len(ugv.xyz))
-    return {"repeats": repeats, "uav_s_p50": float(np.median(uav_t)), "uav_points": float(np.median(uav_n)),
-            "ugv_s_p50": float(np.median(ugv_t)), "ugv_points": float(np.median(ugv_n))}
+    return {"repeats": repeats, "uav_s_p50": float(np.median(uav_t)), "uav_cpu_s_p50": float(np.median(uav_c)),
+            "uav_points": float(np.median(uav_n)), "ugv_s_p50": float(np.median(ugv_t)),
+            "ugv_cpu_s_p50": float(np.median(ugv_c)), "ugv_points": float(np.median(ugv_n))}
 
 
 if __name__ == "__main__":

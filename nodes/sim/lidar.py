@@ -327,18 +327,20 @@ def measure(scans: int = 10) -> dict[str, float]:
     from nodes.sim.field import Field, FieldConfig
 
     world = Field(FieldConfig(seed=0, size_m=(100.0, 60.0), relief_m=2.0))
-    times, counts, plants = [], [], []
+    times, cpu, counts, plants = [], [], [], []
     y = float(world.rows[60]) + 0.25
     for k in range(scans + 1):
         x = 30.0 + 0.1 * k
         pose = pose_matrix(x, y, float(world.height(x, y)) + 1.0, 0.01, -0.02, 0.0)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = cast(world, pose, seed=k)
         if k:  # the first scan also builds the species canopy tables and the terrain grid
             times.append(time.perf_counter() - start)
+            cpu.append(time.process_time() - start_cpu)
             counts.append(len(result.points))
             plants.append(int(np.sum(result.kind == PLANT)))
     return {"scans": scans, "scan_s_p50": float(np.median(times)), "scan_s_max": float(np.max(times)),
+            "scan_cpu_s_p50": float(np.median(cpu)),
             "points_p50": float(np.median(counts)), "plant_points_p50": float(np.median(plants))}
 
 
