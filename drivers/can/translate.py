@@ -76,6 +76,7 @@ class FrameDecoder:
         self.integrators = {
             spec.port: DeadReckoning() for spec in mapping.outputs.values() if spec.dead_reckoning
         }
+        self.templates = {spec.port: self._template(spec) for spec in mapping.outputs.values()}
 
     def decode_frame(self, frame: can.Message, stamp_ns: int) -> list[tuple[str, Any]]:
         """Decode a python-can frame; error and remote frames are counted and yield nothing."""
@@ -156,12 +157,17 @@ class FrameDecoder:
         frame = self.latest.get(ref.message)
         return None if frame is None else frame[ref.signal]
 
-    def _build(self, spec: OutputSpec, stamp_ns: int) -> Any | None:
+    def _template(self, spec: OutputSpec) -> bytes:
+        """CDR bytes of the output with its constants set: decoding them is cheaper than building anew."""
         msg = msgs.new(spec.type)
+        for path, value in spec.constants.items():
+            set_path(msg, path, value)
+        return msgs.serialize(msg)
+
+    def _build(self, spec: OutputSpec, stamp_ns: int) -> Any | None:
+        msg = msgs.deserialize(self.templates[spec.port], spec.type)
         if hasattr(msg, "header"):
             msg.header = msgs.header(stamp_ns, spec.frame_id)
-        for path, value in spec.constants.items():
-            set_path(msg, path, value.copy() if hasattr(value, "copy") else value)
         for path, (ftype, src) in spec.fields.items():
             if isinstance(src, tuple):
                 value = [self._value(s) for s in src]

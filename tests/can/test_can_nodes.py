@@ -169,3 +169,35 @@ def test_watchdog_parameter_overrides_the_mapping():
     run(driver, rover, 0.8)  # 0.8 s of silence < 1.0 s: still driving
     assert driver.outputs["odom"][-1].twist.twist.linear.x == pytest.approx(0.5, abs=2e-3)
     assert driver.status()["counters"].get("watchdog_trips", 0) == 0
+
+
+def test_nan_and_out_of_range_commands_are_counted_not_sent():
+    driver, rover, _ = pair()
+    bad = msgs.new("geometry_msgs/msg/TwistStamped")
+    bad.twist.linear.x = math.nan
+    assert driver.feed("cmd_vel", bad)
+    fast = msgs.new("geometry_msgs/msg/TwistStamped")
+    fast.twist.linear.x = 25.0
+    driver.feed("cmd_vel", fast)
+    run(driver, rover, 3.0)
+    counters = driver.status()["counters"]
+    assert counters["bad_command"] == 1 and counters["command_clamped"] == 1 and counters["handler_errors"] == 0
+    # the clamped command (1.5 m/s) drove the rover until the watchdog stopped it again
+    assert max(o.twist.twist.linear.x for o in driver.outputs["odom"]) > 0.1
+
+
+def test_tractor_mapping_turns_j1939_speed_into_odometry():
+    from drivers.can import TRACTOR_MAPPING
+    channel = f"can-node-test-{next(_channels)}"
+    driver = harness(CanDriver, {"channel": channel, "mapping": str(TRACTOR_MAPPING)})
+    tractor = can.Bus(interface="virtual", channel=channel)
+    message = load_dbc(ROVER_DBC).get_message_by_name("WheelBasedSpeedAndDistance")
+    for k, (speed, direction) in enumerate([(2.0, "Forward"), (1.0, "Reverse")]):
+        data = message.encode({"WheelBasedMachineSpeed": speed, "WheelBasedMachineDistance": 10.0 + k,
+                               "MaxTimeOfTractorPowerMaintenance": 0, "WheelBasedMachineDirection": direction,
+                               "KeySwitchState": 1, "StartStopState": 0, "OperatorDirectionReversed": 0})
+        tractor.send(can.Message(arbitration_id=0x18FE4823, is_extended_id=True, data=data))
+        driver.advance(0.01)
+    assert [o.twist.twist.linear.x for o in driver.outputs["odom"]] == pytest.approx([2.0, -1.0])
+    assert driver.outputs["diagnostics"] == [] and driver.status()["counters"].get("unknown_id", 0) == 0
+    tractor.shutdown()
