@@ -75,7 +75,9 @@ class UgvSimConfig:
     dt_s: float = 0.05                     # rover integration step
     control_hz: float = 20.0
     ground_truth_hz: float = 20.0
-    lidar_hz: float = 1.0                  # reduced from the real 10 Hz to keep generation fast
+    lidar_hz: float = 0.2                  # reduced from the real 10 Hz to keep generation fast
+    lidar_azimuth_step_deg: float = 1.0    # reduced from the VLP-16's 0.2 deg (360 columns x 16 beams)
+    lidar_range_m: float = 30.0            # ground beyond 30 m is not ray cast (the -1 deg beam at 57 m)
     camera_hz: float = 1.0
     steer_disturbance_rad: float = 0.01
     steer_disturbance_tau_s: float = 2.0
@@ -131,10 +133,24 @@ def _cov6(diag: np.ndarray) -> np.ndarray:
 
 
 def quaternion_from_matrix(rot: np.ndarray) -> np.ndarray:
-    """(x, y, z, w) of a rotation matrix (Shepperd's method, w >= 0)."""
-    from scipy.spatial.transform import Rotation
-
-    q = Rotation.from_matrix(rot).as_quat()
+    """(x, y, z, w) of a rotation matrix (Shepperd's method: the largest of 4 pivots), w >= 0."""
+    m = rot
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    pivots = (trace, m[0, 0], m[1, 1], m[2, 2])
+    k = max(range(4), key=pivots.__getitem__)
+    if k == 0:
+        r = np.sqrt(1.0 + trace) * 2
+        q = np.array([(m[2, 1] - m[1, 2]) / r, (m[0, 2] - m[2, 0]) / r, (m[1, 0] - m[0, 1]) / r, r / 4])
+    elif k == 1:
+        r = np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
+        q = np.array([r / 4, (m[0, 1] + m[1, 0]) / r, (m[0, 2] + m[2, 0]) / r, (m[2, 1] - m[1, 2]) / r])
+    elif k == 2:
+        r = np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
+        q = np.array([(m[0, 1] + m[1, 0]) / r, r / 4, (m[1, 2] + m[2, 1]) / r, (m[0, 2] - m[2, 0]) / r])
+    else:
+        r = np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
+        q = np.array([(m[0, 2] + m[2, 0]) / r, (m[1, 2] + m[2, 1]) / r, r / 4, (m[1, 0] - m[0, 1]) / r])
+    q /= np.linalg.norm(q)
     return q if q[3] >= 0 else -q
 
 
@@ -238,6 +254,36 @@ def pointcloud_message(points: np.ndarray, stamp_ns: int, frame_id: str) -> Any:
 
 # ----------------------------------------------------------------------------- the simulation
 
+class TabulatedWorld:
+    """The field as the LiDAR sees it, with the terrain height read from the run's ``SampledTerrain``.
+
+    The procedural height costs ~1 ms per call; the ray caster calls it several times per scan
+    (marching grid, Newton refinement), the table answers in microseconds, < 1 mm off.
+    """
+
+    def __init__(self, world: Field, terrain: SampledTerrain) -> None:
+        self.world, self.terrain = world, terrain
+
+    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Terrain z from the table."""
+        return self.terrain.height(x, y)
+
+    def plant_arrays_in(self, xmin: float, xmax: float, ymin: float, ymax: float) -> Any:
+        """Plants of the field in the rectangle."""
+        return self.world.plant_arrays_in(xmin, xmax, ymin, ymax)
+
+    def stones_in(self, xmin: float, xmax: float, ymin: float, ymax: float) -> np.ndarray:
+        """Stones of the field in the rectangle."""
+        return self.world.stones_in(xmin, xmax, ymin, ymax)
+
+
+def _rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
+    x, y, z, w = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
 def _every(rate_hz: float, dt: float) -> int:
     steps = round(1.0 / (rate_hz * dt))
     if steps < 1 or abs(steps * dt * rate_hz - 1.0) > 1e-6:
@@ -260,7 +306,7 @@ class UgvSimulation:
         if self.route[0].direction < 0:
             heading += np.pi
         pts = np.concatenate([seg.points for seg in self.route])
-        margin = 5.0
+        margin = c.lidar_range_m + 5.0 if c.lidar else 5.0
         self.terrain = SampledTerrain(self.world, (pts[:, 0].min() - margin, pts[:, 0].max() + margin,
                                                    pts[:, 1].min() - margin, pts[:, 1].max() + margin))
         self.rover = Rover(self.terrain, c.rover, x=float(start[0, 0]), y=float(start[0, 1]), yaw=heading)
@@ -276,12 +322,21 @@ class UgvSimulation:
 
     def _make_lidar(self) -> Callable[[RoverState], np.ndarray]:
         """A function of the rover state giving one scan as (N, 3) points in the ``lidar`` frame."""
-        try:
-            from nodes.sim import lidar
-        except ImportError as exc:
-            raise RuntimeError("the LiDAR needs nodes.sim.lidar (sim-geometry), which cannot be imported: "
-                               f"{exc}; run with lidar=False / --no-lidar") from exc
-        raise RuntimeError(f"nodes.sim.lidar exists but is not wired here yet: {lidar.__file__}")
+        from nodes.sim.lidar import LidarModel, scan
+        from nodes.sim.sensors import pose_matrix
+
+        c = self.config
+        model = LidarModel(azimuth_step_deg=c.lidar_azimuth_step_deg, max_range_m=c.lidar_range_m)
+        seen = TabulatedWorld(self.world, self.terrain)
+        t, q = EXTRINSICS["lidar"]
+        mount = np.eye(4)
+        mount[:3, :3] = _rotation_from_quaternion(np.array(q))
+        mount[:3, 3] = t
+
+        def lidar_scan(state: RoverState) -> np.ndarray:
+            return scan(seen, pose_matrix(state) @ mount, model, seed=c.seed * 1_000_003 + round(state.t * 1000))
+
+        return lidar_scan
 
     @property
     def n_steps(self) -> int:
