@@ -134,11 +134,13 @@ def plant_leaves(plant: PlantInstance) -> tuple[Leaf, ...]:
     c, s = np.cos(plant.yaw), np.sin(plant.yaw)
     rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     offset = np.array([plant.x, plant.y, 0.0])
-    # one matrix product for all parts, split back into per-part views
-    outlines = np.split(np.concatenate([p.outline for p in parts]) @ rot.T + offset,
-                        np.cumsum([len(p.outline) for p in parts])[:-1])
-    chains = np.split(np.concatenate([p.chain for p in parts]) @ rot.T + offset,
-                      np.cumsum([len(p.chain) for p in parts])[:-1])
+    # one matrix product for all parts, sliced back into per-part views
+    outline_all = np.concatenate([p.outline for p in parts]) @ rot.T + offset
+    chain_all = np.concatenate([p.chain for p in parts]) @ rot.T + offset
+    o_end = np.cumsum([len(p.outline) for p in parts]).tolist()
+    c_end = np.cumsum([len(p.chain) for p in parts]).tolist()
+    outlines = [outline_all[a:b] for a, b in zip([0, *o_end[:-1]], o_end, strict=True)]
+    chains = [chain_all[a:b] for a, b in zip([0, *c_end[:-1]], c_end, strict=True)]
     return tuple(Leaf(o, c, p.half_width) for o, c, p in zip(outlines, chains, parts, strict=True))
 
 

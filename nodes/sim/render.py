@@ -16,7 +16,7 @@ import numpy as np
 from scipy import ndimage
 
 from nodes.sim.plants import PlantInstance, plant_leaves, plant_radius, plant_reflectance
-from nodes.sim.soil import SoilLook, clod_shading, soil_reflectance, upsample
+from nodes.sim.soil import SoilLook, clod_shading, soil_reflectance, upsample_padded
 
 SOIL, CROP, WEED = 0, 1, 2
 _STEP = 4  # soil model resolution: every 4th pixel, bilinearly upsampled
@@ -178,7 +178,7 @@ def rasterize_parts(vertices: np.ndarray, sizes: np.ndarray, shape: tuple[int, i
     stop = np.minimum(np.ceil(np.maximum(v, v1)), r1[poly] + 1).astype(np.int64)
     counts = np.where(valid[poly], np.maximum(stop - start, 0), 0)
     total = int(counts.sum())
-    top = np.full(h * w, -1, np.int64)
+    top = np.full(h * w, -1, np.int32)
     if total == 0:
         return top.reshape(shape)
     edge = np.repeat(np.arange(len(v)), counts)
@@ -194,7 +194,7 @@ def rasterize_parts(vertices: np.ndarray, sizes: np.ndarray, shape: tuple[int, i
     owner = owner[area[owner] > 0]  # (zero-area boxes share an offset with their successor)
     local = inside - offset[owner]
     pix = (local // width_p[owner] + r0[owner]) * w + local % width_p[owner] + c0[owner]
-    np.maximum.at(top, pix, owner)
+    np.maximum.at(top, pix, owner.astype(np.int32))
     return top.reshape(shape)
 
 
@@ -253,25 +253,33 @@ def _paint(plants: list[PlantInstance], proj: _Camera | _Ortho) -> _Painted:
                           np.concatenate([k.sizes for k in packs]), shape)
     pix = np.flatnonzero(top >= 0)
     part = top.ravel()[pix]
-    plant_of = np.repeat(np.arange(len(plants)), counts)
-    keys = np.concatenate([k.keys for k in packs])  # (P, 3, 3)
+    # per-part attributes first (P rows), then one gather per vegetation pixel
+    keys = np.concatenate([k.keys for k in packs])  # (P, 3, 3): base, middle, tip joints
     keys_uv = proj.project(keys.reshape(-1, 3)).reshape(-1, 3, 2)
-    base, axis = keys_uv[part, 0], keys_uv[part, 2] - keys_uv[part, 0]
-    length2 = np.maximum((axis**2).sum(axis=1), 1e-6)
-    rel = np.stack([pix % shape[1], pix // shape[1]], axis=1) - base
-    s = np.clip((rel * axis).sum(axis=1) / length2, 0.0, 1.0)
-    half_px = np.concatenate([k.half_width for k in packs])[part] * proj.pixels_per_metre + 0.75
-    lateral = np.minimum(np.abs(rel[:, 0] * axis[:, 1] - rel[:, 1] * axis[:, 0]) / np.sqrt(length2) / half_px, 1.0)
-    z0, zm, z1 = keys[part, 0, 2], keys[part, 1, 2], keys[part, 2, 2]
-    z = np.maximum(z0 * (1 - s) * (1 - 2 * s) + 4 * zm * s * (1 - s) + z1 * s * (2 * s - 1), 0.0)
-    zmax = np.array([max(float(k.keys[:, :, 2].max()), 1e-4) for k in packs])[plant_of[part]]
-    gain = np.concatenate([k.gain for k in packs])[part]
-    shade = (0.72 + 0.38 * np.minimum(z / zmax, 1.0)) * (1.0 - 0.18 * lateral**2) * gain
-    crop = np.array([p.is_crop for p in plants])[plant_of[part]]
-    labels.ravel()[pix] = np.where(crop, CROP, WEED)
-    height.ravel()[pix] = z
-    visible = np.concatenate([k.visible_gain for k in packs])[part].astype(np.float32)
-    return _Painted(labels, height, pix, plant_of[part], shade.astype(np.float32), visible)
+    axis = keys_uv[:, 2] - keys_uv[:, 0]
+    length = np.maximum(np.hypot(axis[:, 0], axis[:, 1]), 1e-3)
+    half_px = np.concatenate([k.half_width for k in packs]) * proj.pixels_per_metre + 0.75
+    zmax = np.repeat([max(float(k.keys[:, :, 2].max()), 1e-4) for k in packs], counts)
+    is_crop = np.repeat([p.is_crop for p in plants], counts)
+    table = np.column_stack([
+        keys_uv[:, 0], axis / length[:, None] ** 2, axis / (length * half_px)[:, None],  # 0-1, 2-3, 4-5
+        keys[:, :, 2] / zmax[:, None],  # 6-8: relative heights of base, middle, tip
+        np.concatenate([k.gain for k in packs]), np.concatenate([k.visible_gain for k in packs]),  # 9, 10
+        zmax, np.where(is_crop, CROP, WEED),  # 11, 12
+    ]).astype(np.float32)[part]
+    row, col = np.divmod(pix, shape[1])
+    du = col - table[:, 0]
+    dv = row - table[:, 1]
+    s = np.clip(du * table[:, 2] + dv * table[:, 3], 0.0, 1.0)  # position along the midrib
+    lateral = np.minimum(np.abs(du * table[:, 5] - dv * table[:, 4]), 1.0)  # distance from it / half width
+    rel_z = np.maximum(table[:, 6] * (1 - s) * (1 - 2 * s) + 4 * table[:, 7] * s * (1 - s)
+                       + table[:, 8] * s * (2 * s - 1), 0.0)  # quadratic along the midrib
+    shade = (0.72 + 0.38 * np.minimum(rel_z, 1.0)) * (1.0 - 0.18 * lateral**2) * table[:, 9]
+    labels.ravel()[pix] = table[:, 12]
+    height.ravel()[pix] = rel_z * table[:, 11]
+    plant_of = np.repeat(np.arange(len(plants)), counts)
+    return _Painted(labels, height, pix, plant_of[part], shade.astype(np.float32), table[:, 10].copy())
+
 
 
 def _soft_shadow(labels: np.ndarray, height: np.ndarray, proj: _Camera | _Ortho, light: Light,
@@ -313,11 +321,11 @@ def _blur(img: np.ndarray) -> None:
     img[:, 1:-1] += t
 
 
-def _soil_rows(coarse: np.ndarray, lo: int, hi: int, width: int) -> np.ndarray:
-    """Rows ``lo..hi-1`` of the bilinear upsampling of a coarse (every ``_STEP``-th pixel) grid."""
-    c0 = max(0, min(lo // _STEP, coarse.shape[0] - 2))
-    sub = coarse[c0 : (hi - 1) // _STEP + 2]
-    return upsample(sub, (hi - c0 * _STEP, width), _STEP)[lo - c0 * _STEP :]
+def _soil_rows(padded: np.ndarray, lo: int, hi: int, width: int) -> np.ndarray:
+    """Rows ``lo..hi-1`` of the bilinear upsampling of an edge-padded coarse (every ``_STEP``-th pixel) grid."""
+    c0 = lo // _STEP
+    sub = padded[c0 : (hi - 1) // _STEP + 2]
+    return upsample_padded(sub, (hi - c0 * _STEP, width), _STEP)[lo - c0 * _STEP :]
 
 
 def _develop(soil_dn: np.ndarray, pix: np.ndarray, veg_dn: np.ndarray, noise: np.ndarray | None,
@@ -377,6 +385,7 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     bias = 0.5 - 127.5 * float(noise_gain)
     soil_dn = np.stack([response.offset[ch] + bias + response.gain[ch] * refl[..., ch] * lit_band[ch]
                         for ch in range(4)]).astype(np.float32)
+    soil_dn = np.pad(soil_dn, ((0, 0), (0, 1), (0, 1)), mode="edge")
     leaf = table[painted.owner].T * veg_irr  # (4, N)
     leaf[:3] *= painted.visible
     veg_dn = np.asarray(response.offset)[:, None] + bias + np.asarray(response.gain)[:, None] * leaf

@@ -38,19 +38,25 @@ def upsample(coarse: np.ndarray, shape: tuple[int, int], step: int) -> np.ndarra
     """Bilinear upsampling of a 2D grid sampled at every ``step``-th row/column to ``shape`` (float32).
 
     ``coarse`` must cover the target: (hc - 1) * step >= shape[0] - 1, likewise for columns.
+    Returns a C-contiguous array (callers may write through ``out.ravel()``).
     """
-    h, w = shape
     hc, wc = coarse.shape
-    if (hc - 1) * step < h - 1 or (wc - 1) * step < w - 1 or hc < 2 or wc < 2:
-        raise ValueError(f"upsample: a {hc}x{wc} grid at step {step} does not cover {h}x{w}")
-    padded = np.pad(coarse, ((0, 1), (0, 1)), mode="edge")  # every slice below has a right neighbour
+    if (hc - 1) * step < shape[0] - 1 or (wc - 1) * step < shape[1] - 1 or hc < 2 or wc < 2:
+        raise ValueError(f"upsample: a {hc}x{wc} grid at step {step} does not cover {shape[0]}x{shape[1]}")
+    return upsample_padded(np.pad(coarse, ((0, 1), (0, 1)), mode="edge"), shape, step)
+
+
+def upsample_padded(padded: np.ndarray, shape: tuple[int, int], step: int) -> np.ndarray:
+    """``upsample`` of a grid that already carries one extra (edge) row and column at its end."""
+    h, w = shape
+    wc = padded.shape[1] - 1
     rows = np.empty((h, wc + 1), np.float32)
     for j in range(step):
         n = len(range(j, h, step))
         f = np.float32(j / step)
         np.multiply(padded[:n], 1 - f, out=rows[j::step])
         rows[j::step] += f * padded[1 : n + 1]
-    out = np.empty((h, w), np.float32)  # C-contiguous: callers write through out.ravel()
+    out = np.empty((h, w), np.float32)
     for j in range(step):
         n = len(range(j, w, step))
         f = np.float32(j / step)
