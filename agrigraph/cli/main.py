@@ -15,6 +15,7 @@ COMMAND_MODULES = (
     "nodes.sim.synth_cli",
     "nodes.sim.cli",
     "drivers.can.cli",
+    "nodes.merging.cli",
 )
 
 

@@ -43,7 +43,7 @@ def cpd_affine(fixed: np.ndarray, moving: np.ndarray, init: np.ndarray | None = 
         iterations += 1
         d2 = torch.cdist(ty, x).pow_(2)  # (M, N)
         const = (2 * np.pi * sigma2) ** (d / 2) * w / (1 - w) * m / n
-        p = torch.exp(-d2 / (2 * sigma2))
+        p = torch.exp((-d2 / (2 * sigma2)).clamp_(min=-80.0))  # clamped: denormals are very slow
         p /= p.sum(dim=0, keepdim=True) + const
         p1 = p.sum(dim=1)
         np_ = float(p1.sum())

@@ -32,11 +32,12 @@ def daisy(image: np.ndarray, radius: float = 4.0, rings: int = 2, per_ring: int 
     of ``per_ring`` points; every histogram and the whole vector are L2 normalized (Tola et al.).
     Invariant to an affine change of ``image`` intensity with positive gain (up to the noise floor).
     """
-    image = np.asarray(image, dtype=np.float64)
+    image = np.asarray(image, dtype=np.float32)
     gy, gx = np.gradient(ndimage.gaussian_filter(image, 1.0))
     scale = max(float(np.percentile(np.hypot(gx, gy), 99)), 1e-9)
     theta = 2 * np.pi * np.arange(orientations) / orientations
-    maps = np.maximum(0.0, np.cos(theta)[:, None, None] * gx + np.sin(theta)[:, None, None] * gy) / scale
+    directional = np.cos(theta)[:, None, None] * gx + np.sin(theta)[:, None, None] * gy
+    maps = (np.maximum(0.0, directional) / scale).astype(np.float32)
     parts = [_unit(np.moveaxis(ndimage.gaussian_filter(maps, (0, radius / (2 * rings), radius / (2 * rings))), 0, -1))]
     for r in range(1, rings + 1):
         rad = radius * r / rings

@@ -88,22 +88,45 @@ def patchmatch(src: DescriptorLevel, dst: DescriptorLevel, flow: np.ndarray, rad
     return flow, cost
 
 
+def exhaustive_flow(src: DescriptorLevel, dst: DescriptorLevel, max_offset: float, alpha: float = 1.0,
+                    beta: float = 0.5, block: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """Per source cell, the flow to the cheapest destination cell within [-max_offset, max_offset]^2.
+
+    Brute force over every destination cell with |a - b|^2 = |a|^2 + |b|^2 - 2 a.b as matrix products.
+    """
+    centres = src.centres().reshape(-1, 2)
+    d_centres = dst.centres()[dst.valid]
+    dv, dg = dst.visual[dst.valid], dst.geometric[dst.valid]
+    dv2, dg2 = (dv * dv).sum(axis=1), (dg * dg).sum(axis=1)
+    sv, sg = src.visual.reshape(len(centres), -1), src.geometric.reshape(len(centres), -1)
+    flow = np.zeros((len(centres), 2))
+    cost = np.full(len(centres), BAD_COST)
+    if len(d_centres) == 0:
+        return flow.reshape(*src.valid.shape, 2), cost.reshape(src.valid.shape)
+    for start in range(0, len(centres), block):
+        rows = slice(start, start + block)
+        c = alpha * np.sqrt(np.maximum((sv[rows] * sv[rows]).sum(1)[:, None] + dv2 - 2 * sv[rows] @ dv.T, 0))
+        c += beta * np.sqrt(np.maximum((sg[rows] * sg[rows]).sum(1)[:, None] + dg2 - 2 * sg[rows] @ dg.T, 0))
+        far = np.abs(d_centres[None, :, 0] - centres[rows, 0, None]) > max_offset
+        far |= np.abs(d_centres[None, :, 1] - centres[rows, 1, None]) > max_offset
+        c[far] = BAD_COST
+        best = np.argmin(c, axis=1)
+        flow[rows] = d_centres[best] - centres[rows]
+        cost[rows] = c[np.arange(len(best)), best]
+    cost[~src.valid.ravel()] = BAD_COST
+    return flow.reshape(*src.valid.shape, 2), cost.reshape(src.valid.shape)
+
+
 def cpm_flow(src: list[DescriptorLevel], dst: list[DescriptorLevel], max_offset: float,
              rng: np.random.Generator, alpha: float = 1.0, beta: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """Coarse-to-fine flow from pyramids ``src`` and ``dst`` (finest first); returns finest (flow, cost).
 
-    At the top level every cell first tries every flow of the top grid's lattice within
-    [-max_offset, max_offset]^2 (the coarse search is exhaustive, so no basin is missed), then
-    PatchMatch refines; each finer level starts from its parent cell's flow.
+    At the top level every cell first takes its best match among all destination cells within
+    [-max_offset, max_offset]^2 (exhaustive, so no basin is missed), then PatchMatch propagation
+    lets coherent neighbours replace outliers; each finer level starts from its parent cell's flow.
     """
-    top = src[-1]
-    flow = np.zeros((*top.valid.shape, 2))
-    cost = matching_cost(top, dst[-1], flow, alpha, beta)
-    steps = np.arange(-max_offset, max_offset + 1e-9, top.cell)
-    for dx in steps:
-        for dy in steps:
-            _improve(top, dst[-1], flow, cost, np.broadcast_to([dx, dy], flow.shape), alpha, beta)
-    flow, cost = patchmatch(top, dst[-1], flow, top.cell, rng, iterations=4, alpha=alpha, beta=beta)
+    flow, _ = exhaustive_flow(src[-1], dst[-1], max_offset, alpha, beta)
+    flow, cost = patchmatch(src[-1], dst[-1], flow, src[-1].cell, rng, iterations=4, alpha=alpha, beta=beta)
     for level in range(len(src) - 2, -1, -1):
         fine = src[level]
         h, w = fine.valid.shape

@@ -19,7 +19,7 @@ from nodes.merging.flow import BAD_COST, DescriptorLevel, cpm_flow
 from nodes.merging.gridmap import GridMap, build_grid, exg
 from nodes.merging.voting import vote_flow
 
-SUPPORT_M = 1.5  # radius of the coarsest descriptors (DAISY 4 cells, FPFH 3 cells of 0.32 m) plus a margin
+SUPPORT_M = 0.8  # radius of the coarsest descriptors (DAISY 4 cells, FPFH 3 cells of 0.16 m) plus a margin
 
 
 class RegistrationError(ValueError):
@@ -33,7 +33,7 @@ class MergeParams:
     cell_m: float = 0.02  # grid cell s
     sigma_m: float = 0.04  # Gaussian weighting of the grid map
     finest_level: int = 2  # matching starts at cell_m * 2**finest_level
-    levels: int = 3  # pyramid levels used by the flow
+    levels: int = 2  # pyramid levels used by the flow
     max_offset_m: float = 5.5  # largest initial translation error searched
     alpha: float = 1.0  # weight of the visual cost
     beta: float = 0.5  # weight of the geometric cost
@@ -84,21 +84,49 @@ def check_cloud(name: str, xyz: np.ndarray, rgb: np.ndarray | None, min_points: 
     return xyz[keep], rgb[keep]
 
 
+def crop_near(uav_xyz: np.ndarray, uav_rgb: np.ndarray, ugv_xyz: np.ndarray,
+              params: MergeParams) -> tuple[np.ndarray, np.ndarray]:
+    """The UAV points a registration of ``ugv_xyz`` (initial guess) can reach; RegistrationError if too few.
+
+    Reach: the searched offsets + what rotation/scale errors move the patch corners + the descriptors'
+    support, so that no flow target sees the artificial border of the cropped UAV map.
+    """
+    lo, hi = ugv_xyz[:, :2].min(axis=0), ugv_xyz[:, :2].max(axis=0)
+    reach = params.max_offset_m + 0.3 * float(np.max(hi - lo)) + SUPPORT_M
+    near = np.all((uav_xyz[:, :2] >= lo - reach) & (uav_xyz[:, :2] <= hi + reach), axis=1)
+    if near.sum() < params.min_points:
+        raise RegistrationError(
+            f"no overlap: {int(near.sum())} UAV points within {reach:.1f} m of the UGV cloud's initial footprint")
+    return uav_xyz[near], uav_rgb[near]
+
+
 def descriptor_pyramid(grid: GridMap, params: MergeParams) -> list[DescriptorLevel]:
-    """Descriptor levels of ``grid`` for the flow, finest (cell * 2**finest_level) first."""
-    out = []
+    """Descriptor levels of ``grid`` for the flow, finest (cell * 2**finest_level) first.
+
+    FPFH is computed once, on the height surface of the coarsest level (the height channel is
+    smooth at the cell scale, so a finer surface only costs time), and shared by the finer levels
+    through each cell's parent.
+    """
+    grids = []
     for level in range(params.finest_level + params.levels):
         if level >= params.finest_level:
-            valid = grid.valid
-            if params.modality == "rgb":
-                visual = np.concatenate([daisy(grid.channel(c)) for c in ("r", "g", "b")], axis=-1)
-                visual /= np.sqrt(3.0)
-                geometric = np.zeros((*valid.shape, 1), dtype=np.float32)
-            else:
-                visual = daisy(grid.channel("exg"))
-                geometric = fpfh_height(grid.channel("z"), valid, grid.cell)
-            out.append(DescriptorLevel(grid.x0, grid.y0, grid.cell, visual, geometric, valid, grid.channel("z")))
+            grids.append(grid)
         grid = grid.pooled()
+    top = grids[-1]
+    if params.modality == "rgb":
+        top_geometric = np.zeros((*top.shape, 1), dtype=np.float32)
+    else:
+        top_geometric = fpfh_height(top.channel("z"), top.valid, top.cell)
+    out = []
+    for k, g in enumerate(grids):
+        if params.modality == "rgb":
+            visual = np.concatenate([daisy(g.channel(c)) for c in ("r", "g", "b")], axis=-1) / np.sqrt(3.0)
+        else:
+            visual = daisy(g.channel("exg"))
+        up = 2 ** (len(grids) - 1 - k)
+        pi = np.minimum(np.arange(g.shape[0]) // up, top.shape[0] - 1)
+        pj = np.minimum(np.arange(g.shape[1]) // up, top.shape[1] - 1)
+        out.append(DescriptorLevel(g.x0, g.y0, g.cell, visual, top_geometric[pi][:, pj], g.valid, g.channel("z")))
     return out
 
 
@@ -112,7 +140,8 @@ def grid_map(xyz: np.ndarray, rgb: np.ndarray, params: MergeParams) -> GridMap:
     return build_grid(xyz, values, params.cell_m, params.sigma_m)
 
 
-def _subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+def subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """At most ``n`` of ``points``, drawn without replacement."""
     return points if len(points) <= n else points[rng.choice(len(points), n, replace=False)]
 
 
@@ -132,15 +161,7 @@ def register_clouds(uav_xyz: np.ndarray, uav_rgb: np.ndarray | None, ugv_xyz: np
     ugv_xyz, ugv_rgb = check_cloud("UGV", ugv_xyz, ugv_rgb, params.min_points)
     init = np.eye(4) if init is None else np.asarray(init, dtype=np.float64)
     ugv0 = apply(init, ugv_xyz)
-    lo, hi = ugv0[:, :2].min(axis=0), ugv0[:, :2].max(axis=0)
-    # searched offsets + what rotation/scale errors move the patch corners + the descriptors' support,
-    # so that no flow target sees the artificial border of the cropped UAV map
-    reach = params.max_offset_m + 0.3 * float(np.max(hi - lo)) + SUPPORT_M
-    near = np.all((uav_xyz[:, :2] >= lo - reach) & (uav_xyz[:, :2] <= hi + reach), axis=1)
-    if near.sum() < params.min_points:
-        raise RegistrationError(
-            f"no overlap: {int(near.sum())} UAV points within {reach:.1f} m of the UGV cloud's initial footprint")
-    uav_xyz, uav_rgb = uav_xyz[near], uav_rgb[near]
+    uav_xyz, uav_rgb = crop_near(uav_xyz, uav_rgb, ugv0, params)
     uav_grid, ugv_grid = grid_map(uav_xyz, uav_rgb, params), grid_map(ugv0, ugv_rgb, params)
     timings["grid"] = time.perf_counter() - t0
     src, dst = descriptor_pyramid(ugv_grid, params), descriptor_pyramid(uav_grid, params)
@@ -192,13 +213,14 @@ def _robust_fit(src: np.ndarray, dst: np.ndarray, params: MergeParams) -> np.nda
     return fit
 
 
-def _vegetation(xyz: np.ndarray, rgb: np.ndarray, params: MergeParams) -> np.ndarray:
+def vegetation(xyz: np.ndarray, rgb: np.ndarray, params: MergeParams) -> np.ndarray:
+    """The points whose ExG exceeds the vegetation threshold."""
     return xyz[exg(rgb) > params.exg_vegetation]
 
 
 def _uav_vegetation_near(uav_xyz, uav_rgb, moved_ugv, radius: float, params: MergeParams) -> np.ndarray:
     """UAV vegetation points within ``radius`` of a registered UGV point (in the plane)."""
-    veg = _vegetation(uav_xyz, uav_rgb, params)
+    veg = vegetation(uav_xyz, uav_rgb, params)
     dist, _ = cKDTree(moved_ugv[:, :2]).query(veg[:, :2], distance_upper_bound=radius)
     return veg[np.isfinite(dist)]
 
@@ -211,12 +233,12 @@ def _refine(uav_xyz, uav_rgb, ugv0, ugv_rgb, fit: np.ndarray, params: MergeParam
     one cloud sees do not pull the scale.
     """
     radius = params.inlier_m / 3
-    ugv_veg = _vegetation(ugv0, ugv_rgb, params)
+    ugv_veg = vegetation(ugv0, ugv_rgb, params)
     fixed = _uav_vegetation_near(uav_xyz, uav_rgb, apply(fit, ugv_veg), radius, params)
     if len(fixed) >= 3:
         dist, _ = cKDTree(fixed[:, :2]).query(apply(fit, ugv_veg)[:, :2], distance_upper_bound=radius)
         ugv_veg = ugv_veg[np.isfinite(dist)]
-    moving, fixed = _subsample(ugv_veg, params.cpd_points, rng), _subsample(fixed, params.cpd_points, rng)
+    moving, fixed = subsample(ugv_veg, params.cpd_points, rng), subsample(fixed, params.cpd_points, rng)
     if len(moving) < 3 or len(fixed) < 3:
         raise RegistrationError(f"too little vegetation for the refinement: {len(moving)} UGV, {len(fixed)} UAV points")
     return cpd_affine(fixed, moving, init=fit, sigma2=radius ** 2).matrix
@@ -224,7 +246,7 @@ def _refine(uav_xyz, uav_rgb, ugv0, ugv_rgb, fit: np.ndarray, params: MergeParam
 
 def _residual(uav_xyz, uav_rgb, ugv0, ugv_rgb, matrix, params: MergeParams, rng) -> float:
     """Median distance from registered UGV vegetation points to the nearest UAV vegetation point."""
-    moved = apply(matrix, _subsample(_vegetation(ugv0, ugv_rgb, params), params.cpd_points, rng))
+    moved = apply(matrix, subsample(vegetation(ugv0, ugv_rgb, params), params.cpd_points, rng))
     fixed = _uav_vegetation_near(uav_xyz, uav_rgb, moved, params.inlier_m, params)
     if len(fixed) == 0:
         return float("inf")

@@ -1,0 +1,109 @@
+"""Commands of the merging room: `eval registration` and `register`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from agrigraph.cli import Commands, print_json, progress
+
+
+def register(commands: Commands) -> None:
+    """Add the merging commands to the registry."""
+    commands.add("eval registration", run_eval, configure=_eval_args,
+                 help="success rate of UGV->UAV map registration over a grid of initial errors")
+    commands.add("register", run_register, configure=_register_args,
+                 help="register a UGV map cloud (PLY with colours) into a UAV map cloud")
+
+
+def _eval_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--crop", default="sugarbeet", choices=["sugarbeet", "sugar_beet", "soybean", "wheat"])
+    p.add_argument("--trials", type=int, default=1, help="trials per condition of the grid")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--scenes", type=int, default=2, help="rendered field patches the trials cycle through")
+    p.add_argument("--baselines", default="icp,cpd,fpfh_ransac,rgb_grid",
+                   help="comma-separated baselines to run beside the pipeline ('' for none)")
+    p.add_argument("--out", type=Path, help="also write the JSON result to this file")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON line")
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    import torch
+
+    from nodes.merging.baselines import BASELINES
+    from nodes.merging.evaluate import run_trials
+
+    torch.set_num_threads(2)
+    methods = [m for m in args.baselines.split(",") if m]
+    unknown = [m for m in methods if m not in BASELINES]
+    if unknown or args.trials < 1 or args.scenes < 1:
+        print(f"error: unknown baselines {unknown} (known: {sorted(BASELINES)}) or trials/scenes < 1",
+              file=sys.stderr)
+        return 2
+    result = run_trials(args.crop, args.trials, args.seed, args.scenes, methods,
+                        progress=lambda jobs: progress(jobs, total=len(jobs), desc="registration"))
+    if args.out:
+        args.out.write_text(json.dumps(result, indent=1, sort_keys=True))
+    if args.json:
+        print_json(result)
+    else:
+        print(f"{args.crop}: success {result['success_rate']:.3f} over {result['trials']} trials, "
+              f"runtime p50 {result['runtime_s_p50']:.2f} s")
+        for name, r in result["baselines"].items():
+            print(f"  {name}: success {r['success_rate']:.3f}, runtime p50 {r['runtime_s_p50']:.2f} s")
+    return 0
+
+
+def _register_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("uav", type=Path, help="UAV map cloud, PLY with colours")
+    p.add_argument("ugv", type=Path, help="UGV map cloud, PLY with colours")
+    p.add_argument("--init", default="0,0,0,1,1",
+                   help="initial guess x,y,yaw,sx,sy applied to the UGV cloud (metres, radians)")
+    p.add_argument("--max-offset", type=float, default=5.5, help="largest initial translation error searched [m]")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON line")
+
+
+def parse_init(text: str) -> np.ndarray:
+    """'x,y,yaw,sx,sy' -> 4x4 initial guess; ValueError naming the problem."""
+    from nodes.merging.affine import planar
+
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--init must be five numbers x,y,yaw,sx,sy, got {text!r}") from None
+    if len(values) != 5 or not np.all(np.isfinite(values)) or min(values[3:]) <= 0:
+        raise ValueError(f"--init must be five finite numbers x,y,yaw,sx,sy with sx, sy > 0, got {text!r}")
+    return planar(*values)
+
+
+def run_register(args: argparse.Namespace) -> int:
+    import torch
+
+    from nodes.merging.pipeline import MergeParams, RegistrationError, register_clouds
+    from nodes.sim.clouds import read_ply
+
+    torch.set_num_threads(2)
+    try:
+        init = parse_init(args.init)
+        uav_xyz, uav_rgb = read_ply(args.uav)
+        ugv_xyz, ugv_rgb = read_ply(args.ugv)
+        result = register_clouds(uav_xyz, uav_rgb, ugv_xyz, ugv_rgb, init=init,
+                                 params=MergeParams(max_offset_m=args.max_offset))
+    except (ValueError, FileNotFoundError, RegistrationError) as exc:
+        if args.json:
+            print_json({"success": False, "status": str(exc), "matrix": None, "inliers": 0, "residual_m": None})
+        else:
+            print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = {"matrix": result.matrix.ravel().tolist(), "inliers": result.inliers, "residual_m": result.residual_m,
+           "success": result.success, "status": result.status, "runtime_s": result.timings_s["total"]}
+    if args.json:
+        print_json(out)
+    else:
+        print(f"{result.status}: {result.inliers} inliers, residual {result.residual_m:.3f} m")
+        print(np.array2string(result.matrix, precision=5, suppress_small=True))
+    return 0 if result.success else 1

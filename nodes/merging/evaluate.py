@@ -1,0 +1,147 @@
+"""`agrigraph eval registration`: success rates over a grid of initial errors on the field world.
+
+A trial renders (once per scene) the UAV cloud of a patch and the UGV cloud of a smaller patch
+inside it (``nodes.sim.clouds``), then re-geotags the UGV cloud with the condition's error: an
+offset of ``dt_m`` in a random direction, heading ``+-dyaw_rad``, scale ``1 +- scale_err`` along a
+random map axis. Correct when translation <= 0.05 m, rotation <= 0.1 rad and scale <= 2.5% (thesis
+4.2.4, eq. 4.5-4.6, see ``affine.registration_errors``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from nodes.merging.affine import registration_errors
+from nodes.merging.baselines import BASELINES
+from nodes.merging.pipeline import MergeParams, RegistrationError, register_clouds
+
+DT_M = (0.5, 2.5, 5.0)
+DYAW_RAD = (0.0, 0.1, 0.2)
+SCALE_ERR = (0.0, 0.1, 0.2, 0.3)
+LIMITS = {"translation_m": 0.05, "rotation_rad": 0.1, "scale": 0.025}
+UGV_HALF_M = 1.5  # the UGV patch is 3 m x 3 m
+UAV_HALF_M = 9.0  # the UAV patch reaches 7.5 m beyond it on every side
+
+
+@dataclass
+class Scene:
+    uav: object  # nodes.sim.clouds.PatchCloud
+    ugv: object
+    ugv_rect: tuple[float, float, float, float]
+
+
+def field_config(crop: str, seed: int):
+    """FieldConfig of ``crop``'s row layout; (config, look): the look is the species drawn.
+
+    Crops the renderer has no look for yet are drawn with the sugar beet look on their own layout
+    (row and plant spacing); the look is reported in the result.
+    """
+    from nodes.sim.field import CROP_LAYOUTS, FieldConfig
+    from nodes.sim.plants import SPECIES
+
+    name = {"sugarbeet": "sugar_beet"}.get(crop, crop)
+    if name not in CROP_LAYOUTS:
+        raise ValueError(f"unknown crop {crop!r}; known: {sorted(CROP_LAYOUTS)}")
+    look = name if name in SPECIES else "sugar_beet"
+    rows, plants = CROP_LAYOUTS[name]
+    return FieldConfig(seed=seed, size_m=(50.0, 30.0), crop=look, row_spacing_m=rows, plant_spacing_m=plants), look
+
+
+def make_scene(config, index: int) -> Scene:
+    """Render scene ``index``: patch centres drawn inside the field, clear of its borders."""
+    from nodes.sim.clouds import uav_cloud, ugv_cloud
+    from nodes.sim.field import Field
+
+    field = Field(config)
+    rng = np.random.default_rng([config.seed, index])
+    lx, ly = config.size_m
+    cx = rng.uniform(config.headland_m + UAV_HALF_M, lx - config.headland_m - UAV_HALF_M)
+    cy = rng.uniform(UAV_HALF_M, ly - UAV_HALF_M)
+    ugv_rect = (cx - UGV_HALF_M, cx + UGV_HALF_M, cy - UGV_HALF_M, cy + UGV_HALF_M)
+    uav = uav_cloud(field, (cx - UAV_HALF_M, cx + UAV_HALF_M, cy - UAV_HALF_M, cy + UAV_HALF_M), seed=index)
+    return Scene(uav, ugv_cloud(field, ugv_rect, seed=index), ugv_rect)
+
+
+def perturbed(scene: Scene, dt: float, dyaw: float, scale: float, rng: np.random.Generator):
+    """The scene's UGV cloud with the condition's geotag error, and the true UGV -> UAV transform."""
+    from nodes.sim.clouds import CloudErrors, regeotag, ugv_to_uav
+
+    angle = rng.uniform(0, 2 * np.pi)
+    factor = 1.0 + scale * rng.choice([-1.0, 1.0])
+    scale_xy = (factor, 1.0) if rng.random() < 0.5 else (1.0, factor)
+    errors = CloudErrors(offset_xy=(dt * np.cos(angle), dt * np.sin(angle)),
+                         heading_rad=dyaw * rng.choice([-1.0, 1.0]), scale_xy=scale_xy)
+    ugv = regeotag(scene.ugv, errors, scene.ugv_rect)
+    return ugv, ugv_to_uav(scene.uav, ugv)
+
+
+def correct(matrix: np.ndarray, truth: np.ndarray, centre: np.ndarray) -> bool:
+    """The thesis criterion on all three errors."""
+    try:
+        errors = registration_errors(matrix, truth, centre)
+    except (ValueError, np.linalg.LinAlgError):
+        return False
+    return all(errors[k] <= v for k, v in LIMITS.items())
+
+
+def run_method(name: str, uav, ugv, params: MergeParams) -> tuple[np.ndarray | None, bool, float, float]:
+    """(matrix or None if refused, accepted by the method's own checks, wall s, CPU s) of one method."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    try:
+        if name == "agricolmap":
+            result = register_clouds(uav.xyz, uav.rgb, ugv.xyz, ugv.rgb, params=params)
+            matrix, accepted = result.matrix, result.success
+        else:
+            matrix, accepted = BASELINES[name](uav.xyz, uav.rgb, ugv.xyz, ugv.rgb, params), True
+    except RegistrationError:
+        matrix, accepted = None, False
+    return matrix, accepted, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def run_trials(crop: str, trials: int, seed: int, scenes: int, methods: Iterable[str],
+               params: MergeParams | None = None, progress: Callable = iter) -> dict:
+    """Every condition of the grid ``trials`` times for our pipeline and each baseline in ``methods``."""
+    params = params or MergeParams()
+    config, look = field_config(crop, seed)
+    rendered = [make_scene(config, i) for i in range(scenes)]
+    names = ["agricolmap", *methods]
+    records: dict[str, list[dict]] = {n: [] for n in names}
+    conditions = list(itertools.product(DT_M, DYAW_RAD, SCALE_ERR))
+    jobs = [(c, k) for c in conditions for k in range(trials)]
+    for (dt, dyaw, scale), k in progress(jobs):
+        rng = np.random.default_rng([seed, int(dt * 100), int(dyaw * 1000), int(scale * 100), k])
+        scene = rendered[k % scenes]
+        ugv, truth = perturbed(scene, dt, dyaw, scale, rng)
+        centre = ugv.xyz.mean(axis=0)
+        for name in names:
+            matrix, accepted, wall, cpu = run_method(name, scene.uav, ugv, params)
+            ok = matrix is not None and accepted and correct(matrix, truth, centre)
+            records[name].append({"dt_m": dt, "dyaw_rad": dyaw, "scale_err": scale, "ok": ok,
+                                  "refused": not accepted, "wall_s": wall, "cpu_s": cpu})
+    out = summarize(records["agricolmap"])
+    out.update(crop=crop, look=look, seed=seed, scenes=scenes, trials_per_condition=trials,
+               baselines={n: summarize(records[n]) for n in methods})
+    return out
+
+
+def summarize(records: list[dict]) -> dict:
+    """trials, success_rate, success_by_condition, runtime_s_p50/max (wall), cpu_s_p50, refused."""
+    by: dict[tuple, list[bool]] = {}
+    for r in records:
+        by.setdefault((r["dt_m"], r["dyaw_rad"], r["scale_err"]), []).append(r["ok"])
+    wall = np.array([r["wall_s"] for r in records])
+    return {
+        "trials": len(records),
+        "success_rate": float(np.mean([r["ok"] for r in records])) if records else 0.0,
+        "success_by_condition": [{"dt_m": k[0], "dyaw_rad": k[1], "scale_err": k[2], "rate": float(np.mean(v))}
+                                 for k, v in sorted(by.items())],
+        "runtime_s_p50": float(np.median(wall)) if records else 0.0,
+        "runtime_s_max": float(wall.max()) if records else 0.0,
+        "cpu_s_p50": float(np.median([r["cpu_s"] for r in records])) if records else 0.0,
+        "refused": int(sum(r["refused"] for r in records)),
+    }
