@@ -54,7 +54,7 @@ class CloudErrors:
             raise ValueError(f"CloudErrors: scale factors must be positive, got {self.scale_xy}")
 
     def matrix(self, centre: tuple[float, float]) -> np.ndarray:
-        """4x4 affine E mapping map points to cloud points."""
+        """4x4 affine E mapping map points to cloud points (the affine model F of thesis eq. 4.4)."""
         c, s = np.cos(self.heading_rad), np.sin(self.heading_rad)
         linear = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.diag([*self.scale_xy, 1.0])
         pivot = np.array([centre[0], centre[1], 0.0])

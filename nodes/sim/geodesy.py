@@ -8,6 +8,7 @@ frame; altitudes are ellipsoidal heights as GNSS receivers report them in NavSat
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -30,6 +31,10 @@ class Datum:
             raise ValueError(f"datum longitude must be in [-180, 180] deg, got {self.lon!r}")
         if not np.isfinite(self.alt):
             raise ValueError(f"datum altitude must be finite, got {self.alt!r}")
+
+    def __iter__(self) -> Iterator[float]:
+        """``lat, lon, alt = datum``."""
+        return iter((self.lat, self.lon, self.alt))
 
 
 class LocalFrame:

@@ -11,6 +11,8 @@ FRAME = LocalFrame(Datum(50.77, 7.07, 110.0))
 
 
 def test_datum_is_origin() -> None:
+    lat, lon, alt = FRAME.datum
+    assert (lat, lon, alt) == (50.77, 7.07, 110.0)
     e, n, u = FRAME.to_enu(50.77, 7.07, 110.0)
     assert abs(e) < 1e-6 and abs(n) < 1e-6 and abs(u) < 1e-6
 
