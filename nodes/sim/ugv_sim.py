@@ -33,6 +33,7 @@ from nodes.sim.sensors import (
     WheelOdom,
     gauss_markov_step,
 )
+from nodes.sim.world_node import datum_message
 
 START_NS = 1_760_000_000_000_000_000     # dataset epoch: 2025-10-09T08:53:20Z
 UNKNOWN_VAR = 1e6                         # variance of a component the sensor does not measure
@@ -161,24 +162,14 @@ def ground_truth_message(state: RoverState, stamp_ns: int) -> Any:
     return msgs.new("geometry_msgs/msg/PoseStamped", header=msgs.header(stamp_ns, "map"), pose=pose)
 
 
-def navsatfix_message(lat: float, lon: float, alt: float, stamp_ns: int, frame_id: str, *,
-                      status: int, sigma: np.ndarray | None) -> Any:
-    """``sensor_msgs/NavSatFix``; ``sigma`` (east, north, up std) gives a diagonal covariance in m²."""
-    nav_status = msgs.new("sensor_msgs/msg/NavSatStatus", status=status, service=1)   # SERVICE_GPS
-    if sigma is None:
-        cov, cov_type = np.zeros(9), 0   # COVARIANCE_TYPE_UNKNOWN
-    else:
-        cov, cov_type = np.diag(np.asarray(sigma, float) ** 2).ravel(), 2   # DIAGONAL_KNOWN
-    return msgs.new("sensor_msgs/msg/NavSatFix", header=msgs.header(stamp_ns, frame_id), status=nav_status,
-                    latitude=float(lat), longitude=float(lon), altitude=float(alt),
-                    position_covariance=cov, position_covariance_type=cov_type)
-
-
 def gnss_message(fix: GnssFix, world: Field, stamp_ns: int) -> Any:
-    """The receiver's fix as NavSatFix (WGS84 through the field's geodesy)."""
+    """The receiver's fix as NavSatFix (WGS84 through the field's geodesy; diagonal covariance in m²)."""
     lat, lon, alt = world.frame.to_wgs84(*fix.position)
-    return navsatfix_message(float(lat), float(lon), float(alt), stamp_ns, "gps_antenna", status=fix.status,
-                             sigma=fix.sigma)
+    nav_status = msgs.new("sensor_msgs/msg/NavSatStatus", status=fix.status, service=1)   # SERVICE_GPS
+    return msgs.new("sensor_msgs/msg/NavSatFix", header=msgs.header(stamp_ns, "gps_antenna"), status=nav_status,
+                    latitude=float(lat), longitude=float(lon), altitude=float(alt),
+                    position_covariance=np.diag(fix.sigma**2).ravel(),
+                    position_covariance_type=2)   # COVARIANCE_TYPE_DIAGONAL_KNOWN
 
 
 def wheel_odom_message(odom: WheelOdom, stamp_ns: int) -> Any:
@@ -284,6 +275,31 @@ def _rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
+def sampled_field(world: Field, rect: tuple[float, float, float, float], lidar_range_m: float | None) -> SampledTerrain:
+    """The field's terrain tabulated over ``rect`` (plus the LiDAR range when there is a LiDAR)."""
+    margin = 5.0 if lidar_range_m is None else lidar_range_m + 5.0
+    xmin, xmax, ymin, ymax = rect
+    return SampledTerrain(world, (xmin - margin, xmax + margin, ymin - margin, ymax + margin))
+
+
+def make_lidar(world: TabulatedWorld, azimuth_step_deg: float, range_m: float,
+               seed: int) -> Callable[[RoverState], np.ndarray]:
+    """A function of the rover state giving one scan as (N, 3) float32 points in the ``lidar`` frame."""
+    from nodes.sim.lidar import LidarModel, scan
+    from nodes.sim.sensors import pose_matrix
+
+    model = LidarModel(azimuth_step_deg=azimuth_step_deg, max_range_m=range_m)
+    t, q = EXTRINSICS["lidar"]
+    mount = np.eye(4)
+    mount[:3, :3] = _rotation_from_quaternion(np.array(q))
+    mount[:3, 3] = t
+
+    def lidar_scan(state: RoverState) -> np.ndarray:
+        return scan(world, pose_matrix(state) @ mount, model, seed=seed * 1_000_003 + round(state.t * 1000))
+
+    return lidar_scan
+
+
 def _every(rate_hz: float, dt: float) -> int:
     steps = round(1.0 / (rate_hz * dt))
     if steps < 1 or abs(steps * dt * rate_hz - 1.0) > 1e-6:
@@ -306,37 +322,19 @@ class UgvSimulation:
         if self.route[0].direction < 0:
             heading += np.pi
         pts = np.concatenate([seg.points for seg in self.route])
-        margin = c.lidar_range_m + 5.0 if c.lidar else 5.0
-        self.terrain = SampledTerrain(self.world, (pts[:, 0].min() - margin, pts[:, 0].max() + margin,
-                                                   pts[:, 1].min() - margin, pts[:, 1].max() + margin))
+        self.terrain = sampled_field(self.world, (pts[:, 0].min(), pts[:, 0].max(), pts[:, 1].min(), pts[:, 1].max()),
+                                     c.lidar_range_m if c.lidar else None)
         self.rover = Rover(self.terrain, c.rover, x=float(start[0, 0]), y=float(start[0, 1]), yaw=heading)
         self.follower = PurePursuit(self.route, FollowerConfig(wheelbase_m=c.rover.wheelbase_m,
                                                                max_steer_rad=c.rover.max_steer_rad))
-        self.lidar = self._make_lidar() if c.lidar else None
+        self.lidar = make_lidar(TabulatedWorld(self.world, self.terrain), c.lidar_azimuth_step_deg, c.lidar_range_m,
+                                c.seed) if c.lidar else None
         self.rng = np.random.default_rng(np.random.SeedSequence(c.seed).spawn(6)[5])
         planned = route_times(self.route)[-1] * 1.1 + 20.0
         self.planned_s = min(planned, c.duration_s) if c.duration_s else planned
         if c.outage and self.sensors.config.gnss.outage[0] >= self.planned_s:
             raise ValueError(f"the RTK outage starts at {self.sensors.config.gnss.outage[0]:.0f} s, "
                              f"after the end of the run ({self.planned_s:.0f} s)")
-
-    def _make_lidar(self) -> Callable[[RoverState], np.ndarray]:
-        """A function of the rover state giving one scan as (N, 3) points in the ``lidar`` frame."""
-        from nodes.sim.lidar import LidarModel, scan
-        from nodes.sim.sensors import pose_matrix
-
-        c = self.config
-        model = LidarModel(azimuth_step_deg=c.lidar_azimuth_step_deg, max_range_m=c.lidar_range_m)
-        seen = TabulatedWorld(self.world, self.terrain)
-        t, q = EXTRINSICS["lidar"]
-        mount = np.eye(4)
-        mount[:3, :3] = _rotation_from_quaternion(np.array(q))
-        mount[:3, 3] = t
-
-        def lidar_scan(state: RoverState) -> np.ndarray:
-            return scan(seen, pose_matrix(state) @ mount, model, seed=c.seed * 1_000_003 + round(state.t * 1000))
-
-        return lidar_scan
 
     @property
     def n_steps(self) -> int:
@@ -345,8 +343,7 @@ class UgvSimulation:
 
     def static_messages(self, stamp_ns: int) -> list[tuple[str, Any, int]]:
         """/tf_static, /field/dem and /map/datum."""
-        d = self.world.datum
-        datum = navsatfix_message(d.lat, d.lon, d.alt, stamp_ns, "map", status=2, sigma=None)
+        datum = datum_message(self.world, stamp_ns)
         return [("/tf_static", tf_static_message(stamp_ns), stamp_ns),
                 ("/field/dem", gridmap.to_message(self.world.dem(), stamp_ns), stamp_ns),
                 ("/map/datum", datum, stamp_ns)]

@@ -1,0 +1,96 @@
+"""Row follower node: pure pursuit along a pattern of the field's rows on the current pose estimate.
+
+Subscribes ``pose`` (PoseWithCovarianceStamped, map frame: ``/ugv/pose`` from the localization),
+publishes ``cmd_vel`` (TwistStamped: linear.x signed speed, angular.z = v tan(delta) / L, the
+Ackermann yaw rate). The library is ``nodes.sim.follower`` / ``nodes.sim.patterns``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from agrigraph import Input, Node, Output, Timer, msgs
+from nodes.sim.field import Field, FieldConfig
+from nodes.sim.follower import FollowerConfig, PurePursuit
+from nodes.sim.patterns import PatternConfig, make_pattern
+from nodes.sim.rover import euler_from_quaternion
+
+TWIST = "geometry_msgs/msg/TwistStamped"
+
+
+@dataclass
+class FollowerParams:
+    """Pattern over the field of ``field_seed``, pursuit geometry, control rate and pose timeout."""
+
+    pattern: str = "A"
+    field_seed: int = 0
+    first_row: int = 0
+    rows: int = 6
+    speed_m_s: float = 0.6
+    lookahead_m: float = 1.5
+    wheelbase_m: float = 1.4
+    max_steer_rad: float = 0.5
+    rate_hz: float = 20.0
+    pose_timeout_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.pattern.upper() not in ("A", "B"):
+            raise ValueError(f"pattern must be 'A' or 'B', got {self.pattern!r}")
+        if not (self.rate_hz > 0 and self.pose_timeout_s > 0):
+            raise ValueError(f"rate_hz and pose_timeout_s must be > 0, got {self.rate_hz!r}, {self.pose_timeout_s!r}")
+
+
+class RowFollower(Node):
+    """Pure pursuit along the crop rows; zero speed while the pose is missing or stale."""
+
+    Params = FollowerParams
+    pose = Input("geometry_msgs/msg/PoseWithCovarianceStamped", queue=1, policy="latest")
+    cmd_vel = Output(TWIST)
+    control = Timer(rate_param="rate_hz")
+
+    def setup(self) -> None:
+        """Build the route over the field's rows."""
+        p = self.params
+        world = Field(FieldConfig(seed=p.field_seed))
+        route = make_pattern(p.pattern, world.rows, world.row_extent,
+                             PatternConfig(rows=p.rows, first_row=p.first_row, speed_m_s=p.speed_m_s))
+        self.pursuit = PurePursuit(route, FollowerConfig(lookahead_m=p.lookahead_m, wheelbase_m=p.wheelbase_m,
+                                                         max_steer_rad=p.max_steer_rad))
+        self.last: tuple[int, float, float, float] | None = None     # (stamp ns, x, y, yaw)
+        self._announced_done = False
+
+    def on_pose(self, msg: Any) -> None:
+        """Keep the newest finite pose."""
+        pos, q = msg.pose.pose.position, msg.pose.pose.orientation
+        values = (pos.x, pos.y, q.x, q.y, q.z, q.w)
+        if not all(math.isfinite(v) for v in values) or abs(math.hypot(q.x, q.y, q.z, q.w) - 1.0) > 1e-3:
+            self.count("bad_pose")
+            return
+        _, _, yaw = euler_from_quaternion([q.x, q.y, q.z, q.w])
+        self.last = (msgs.stamp_ns(msg.header.stamp), float(pos.x), float(pos.y), float(yaw))
+
+    def on_control(self) -> None:
+        """Publish the pursuit command (zero when stale, missing or done)."""
+        now = self.clock.now_ns()
+        speed = yaw_rate = 0.0
+        if self.last is None:
+            self.count("no_pose")
+        elif now - self.last[0] > self.params.pose_timeout_s * 1e9:
+            self.count("stale_pose")
+        else:
+            command = self.pursuit.command(*self.last[1:])
+            if command.done and not self._announced_done:
+                self.log.info("route finished")
+                self._announced_done = True
+            speed = command.speed
+            yaw_rate = speed * math.tan(command.steer) / self.params.wheelbase_m
+        self.cmd_vel.publish(twist_message(now, speed, yaw_rate))
+
+
+def twist_message(stamp_ns: int, speed: float, yaw_rate: float) -> Any:
+    """``TwistStamped`` in base_link with forward speed and yaw rate."""
+    msg = msgs.new(TWIST, header=msgs.header(stamp_ns, "base_link"))
+    msg.twist.linear.x, msg.twist.angular.z = float(speed), float(yaw_rate)
+    return msg
