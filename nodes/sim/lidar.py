@@ -29,9 +29,11 @@ from nodes.sim.plants import PlantInstance, plant_leaves
 TERRAIN, PLANT, STONE = 0, 1, 2
 _GRID_M = 1.0  # spacing of the terrain grid used for marching
 _AZ_BINS = 1800  # horizontal azimuth bins sharing one terrain profile (0.2 deg)
-_PROFILE_STEP_M = 1.0
-_BISECTIONS = 12
-_NEWTON = 4
+_PROFILE_STEP_M = 1.0  # profile sample spacing up to _PROFILE_NEAR_M, then growing by _PROFILE_GROWTH
+_PROFILE_NEAR_M = 20.0
+_PROFILE_GROWTH = 1.06
+_BISECTIONS = 10
+_NEWTON = 3
 _GROWTH_KNOTS = np.linspace(0.0, 1.0, 6)
 _CALIBRATION_SEEDS = 6
 
@@ -178,7 +180,8 @@ def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_ra
     """Range along each world-frame unit ray to the terrain (inf where none within ``max_range``).
 
     Rays are grouped by horizontal azimuth (``_AZ_BINS`` bins) and bracketed against one terrain
-    profile per bin (samples every ``_PROFILE_STEP_M`` of horizontal distance), then each ray is
+    profile per bin (samples every metre of horizontal distance up to 20 m, then 6 % farther
+    each; the terrain's features are tens of metres wide), then each ray is
     refined on its own path: bisection on the bilinear grid, Newton on the exact terrain.
     """
     horiz = np.hypot(dirs[:, 0], dirs[:, 1])
@@ -188,8 +191,10 @@ def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_ra
     ground = grid.at
     az = np.arctan2(dirs[:, 1], dirs[:, 0])
     bins = np.round((az + np.pi) / (2 * np.pi) * _AZ_BINS).astype(np.int64) % _AZ_BINS
-    n_s = int(np.ceil(max_range / _PROFILE_STEP_M)) + 1
-    s = _PROFILE_STEP_M * np.arange(n_s)
+    far = np.ceil(np.log(max(max_range, _PROFILE_NEAR_M) / _PROFILE_NEAR_M) / np.log(_PROFILE_GROWTH))
+    s = np.concatenate([np.arange(0.0, _PROFILE_NEAR_M, _PROFILE_STEP_M),
+                        _PROFILE_NEAR_M * _PROFILE_GROWTH ** np.arange(int(far) + 1)])
+    n_s = s.size
     used = np.unique(bins)
     phi_u = used * (2 * np.pi / _AZ_BINS) - np.pi
     profiles = np.zeros((_AZ_BINS, n_s))
@@ -202,7 +207,7 @@ def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_ra
         s_cap = np.where(slope > 0, (zhi - origin[2]) / slope,
                          np.where(slope < 0, (origin[2] - zlo) / -slope, np.inf))
     s_cap = np.minimum(s_cap, max_range * horiz)
-    counts = np.clip(np.ceil(s_cap / _PROFILE_STEP_M).astype(np.int64) + 1, 1, n_s)
+    counts = np.clip(np.searchsorted(s, s_cap) + 1, 1, n_s)
     ray_of = np.repeat(np.arange(len(dirs)), counts)
     starts = np.cumsum(counts) - counts
     k = np.arange(counts.sum()) - np.repeat(starts, counts)
