@@ -89,3 +89,10 @@ def test_seeded_and_bad_pose() -> None:
         cast(FLAT, bad)
     with pytest.raises(ValueError, match="steeper"):
         cast(FLAT, pose_matrix(100.0, 100.0, 1.0, 0.0, 1.4, 0.0))
+
+
+@pytest.mark.parametrize("bad", [{"beams": 0}, {"azimuth_step_deg": 0.0}, {"min_range_m": 200.0},
+                                 {"range_noise_m": -0.1}, {"object_range_m": -1.0}])
+def test_bad_model_values_raise(bad: dict) -> None:
+    with pytest.raises(ValueError, match="LidarModel"):
+        LidarModel(**bad)
