@@ -238,7 +238,35 @@ def measure(repeats: int = 3) -> dict[str, float]:
             "ugv_cpu_s_p50": float(np.median(ugv_c)), "ugv_points": float(np.median(ugv_n))}
 
 
-if __name__ == "__main__":
+def write_pair(out_dir: str | Path, *, crop: str = "sugar_beet", seed: int = 0,
+               uav_errors: CloudErrors | None = None, ugv_errors: CloudErrors | None = None) -> dict:
+    """Write ``uav.ply``, ``ugv.ply`` and ``truth.json`` (the 4x4 row-major UGV -> UAV affine) of one
+    field patch pair: a 14 x 14 m UAV patch around a 4 x 2.4 m UGV patch."""
     import json
 
-    print(json.dumps(measure()))
+    from nodes.sim.field import FieldConfig
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    world = Field(FieldConfig(seed=seed, crop=crop))
+    uav = uav_cloud(world, (18.0, 32.0, 7.0, 21.0), errors=uav_errors, seed=seed)
+    ugv = ugv_cloud(world, (23.0, 27.0, 12.8, 15.2), errors=ugv_errors or CloudErrors(
+        offset_xy=(1.5, -1.0), heading_rad=0.08, scale_xy=(1.15, 0.92)), seed=seed)
+    write_ply(out / "uav.ply", uav.xyz, uav.rgb)
+    write_ply(out / "ugv.ply", ugv.xyz, ugv.rgb)
+    truth = {"crop": world.config.crop, "seed": seed, "matrix": ugv_to_uav(uav, ugv).tolist(),
+             "uav_points": len(uav.xyz), "ugv_points": len(ugv.xyz)}
+    (out / "truth.json").write_text(json.dumps(truth, indent=1))
+    return truth
+
+
+if __name__ == "__main__":
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(description="UAV/UGV cloud benchmark, or write a PLY pair with ground truth")
+    parser.add_argument("--pair", metavar="DIR", help="write uav.ply, ugv.ply, truth.json into DIR")
+    parser.add_argument("--crop", default="sugar_beet")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    print(json.dumps(write_pair(args.pair, crop=args.crop, seed=args.seed) if args.pair else measure()))
