@@ -51,6 +51,8 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--steps", type=int, default=20, help="optimizer steps per epoch (default 20)")
     p.add_argument("--batch", type=int, default=8)
+    p.add_argument("--width", type=int, default=16, help="pixel net: channels of the first level")
+    p.add_argument("--factor", type=int, default=8, help="pixel net: internal downscaling of the encoder-decoder")
     p.add_argument("--crop", type=int, default=384, help="training crop side at full resolution (pixel model)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--band-jitter", type=float, default=0.05,
@@ -90,7 +92,8 @@ def run_train(args: argparse.Namespace) -> int:
         print(f"{root}: {len(ids)} {fmt} images", file=sys.stderr)
     kind = "blob" if args.model == "blob" else "pixel"
     cfg = TrainConfig(kind=kind, layout=args.layout, epochs=args.epochs, steps=args.steps, batch=args.batch,
-                      crop=args.crop, seed=args.seed, band_jitter=args.band_jitter, threads=args.threads)
+                      crop=args.crop, width=args.width, factor=args.factor, seed=args.seed,
+                      band_jitter=args.band_jitter, threads=args.threads)
     checkpoint = args.out.with_suffix(".ckpt")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     bar = progress(range(cfg.epochs), total=cfg.epochs, desc=f"train {args.model}")

@@ -93,11 +93,11 @@ def downscale(samples: list[Sample], factor: int) -> list[Sample]:
     return out
 
 
-def class_weights(sources: list[list[Sample]], n: int = 3) -> torch.Tensor:
-    """Inverse fourth-root class frequencies over all labelled pixels, mean 1."""
+def class_weights(sources: list[list[Sample]], n: int = 3, power: float = 0.25) -> torch.Tensor:
+    """Class frequencies over all labelled pixels to the power ``-power``, mean 1."""
     counts = sum(np.bincount(s.labels.ravel(), minlength=n)[:n] for src in sources for s in src)
     freq = np.maximum(counts / counts.sum(), 1e-4)
-    w = freq ** -0.25
+    w = freq ** -power
     return torch.tensor(w / w.mean(), dtype=torch.float32)
 
 
@@ -175,8 +175,10 @@ def train_blob(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     rng = np.random.default_rng(cfg.seed)
     s_sampler = CropSampler([downscale(src, params.snet_factor) for src in sources], mix, rng, cfg.band_jitter)
     c_sampler = CropSampler([downscale(src, params.cnet_factor) for src in sources], mix, rng, cfg.band_jitter)
-    w3 = class_weights(sources)
-    w2 = torch.tensor([1.0, float(w3[1:].mean())])
+    # cNet sees few crop-centred patches (crop is ~1.5% of CWFID pixels): inverse square-root
+    # weights; soil is mostly settled by NDVI + sNet before cNet is asked
+    w3 = class_weights(sources, power=0.5)
+    w2 = torch.tensor([1.0, float(class_weights(sources)[1:].mean())])
     s_crop = s_net.patch_size + 63
     c_crop = c_net.patch_size + 23 * c_net.stride
 
