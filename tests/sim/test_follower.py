@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
+from agrigraph import msgs
+from agrigraph.testing import NodeHarness
 from nodes.sim.follower import FollowerConfig, PurePursuit, pure_pursuit_steer
 from nodes.sim.patterns import Segment, _line
 from nodes.sim.rover import FlatTerrain, Rover
@@ -68,3 +72,49 @@ def test_bad_inputs_raise() -> None:
         follower.command(float("nan"), 0.0, 0.0)
     with pytest.raises(ValueError, match="lookahead_m"):
         FollowerConfig(lookahead_m=0.0)
+
+
+def pose_msg(stamp_ns: int, x: float, y: float, yaw: float, *, bad: bool = False) -> Any:
+    from nodes.sim.rover import quaternion_from_euler
+
+    msg = msgs.new("geometry_msgs/msg/PoseWithCovarianceStamped", header=msgs.header(stamp_ns, "map"))
+    msg.pose.pose.position.x, msg.pose.pose.position.y = (float("nan") if bad else x), y
+    qx, qy, qz, qw = quaternion_from_euler(0.0, 0.0, yaw)
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = float(qx), float(qy), float(qz), float(qw)
+    return msg
+
+
+def test_follower_node_closes_the_loop_onto_the_first_row() -> None:
+    from nodes.sim.field import Field, FieldConfig
+    from nodes.sim.follower_node import RowFollower
+
+    h = NodeHarness(RowFollower, params={"pattern": "B", "field_seed": 4, "rate_hz": 20.0})
+    row_y = float(Field(FieldConfig(seed=4)).rows[0])
+    start_x = Field(FieldConfig(seed=4)).row_extent[0] + 1.0
+    h.advance(0.05)
+    assert h.status()["counters"]["no_pose"] == 1 and h.outputs["cmd_vel"][-1].twist.linear.x == 0.0
+    rover = Rover(FlatTerrain(), x=start_x, y=row_y + 0.4, yaw=0.1)
+    for _ in range(400):                                    # 20 s: the pose estimate is the true pose
+        s = rover.state
+        assert h.feed("pose", pose_msg(h.clock.now_ns(), s.x, s.y, s.yaw))
+        h.advance(0.05)
+        cmd = h.outputs["cmd_vel"][-1].twist
+        v, w = cmd.linear.x, cmd.angular.z
+        steer = np.arctan(w * 1.4 / v) if abs(v) > 1e-6 else 0.0
+        rover.step(0.05, v, steer)
+    assert abs(rover.state.y - row_y) < 0.02 and rover.state.x > start_x + 8.0
+    assert h.outputs["cmd_vel"][-1].header.frame_id == "base_link"
+    # a NaN pose is counted and ignored; a stale pose stops the rover
+    assert h.feed("pose", pose_msg(h.clock.now_ns(), 0.0, 0.0, 0.0, bad=True))
+    assert h.status()["counters"]["bad_pose"] == 1
+    h.advance(1.0)
+    assert h.status()["counters"]["stale_pose"] > 0 and h.outputs["cmd_vel"][-1].twist.linear.x == 0.0
+
+
+def test_follower_node_rejects_bad_params() -> None:
+    from agrigraph.params import ParamError
+    from nodes.sim.follower_node import RowFollower
+
+    with pytest.raises((ParamError, ValueError), match="pattern"):
+        NodeHarness(RowFollower, params={"pattern": "Z"})

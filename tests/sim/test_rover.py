@@ -163,3 +163,16 @@ def test_quaternion_round_trip() -> None:
     q = quaternion_from_euler(*angles.T)
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0)
     np.testing.assert_allclose(np.column_stack(euler_from_quaternion(q)), angles, atol=1e-12)
+
+
+def test_sampled_table_matches_the_field_terrain() -> None:
+    from nodes.sim.field import Field, FieldConfig
+
+    world = Field(FieldConfig(seed=1, relief_m=3.0))
+    table = SampledTerrain(world, (0.0, 60.0, 0.0, 30.0))
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(1, 59, 500), rng.uniform(1, 29, 500)
+    np.testing.assert_allclose(table.height(x, y), world.height(x, y), atol=1e-3)
+    for got, exact in zip(table.gradient(x, y), world.gradient(x, y), strict=True):
+        np.testing.assert_allclose(got, exact, atol=1e-3)
+    assert np.ptp(world.height(x, y)) > 1.0                  # a real relief, not a flat test

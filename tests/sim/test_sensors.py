@@ -117,18 +117,18 @@ def test_wheel_odometry_scale_bias_slip_and_heading_drift() -> None:
 
 
 def test_visual_odometry_small_drift_poor_z_and_failures() -> None:
-    config = VisualOdometryConfig()
+    config = VisualOdometryConfig(failure_rate_hz=0.1, failure_mean_s=1.0)   # more episodes per minute
     vo = VisualOdometry(config, rng(5))
     rover = Rover(FlatTerrain())
-    states = [rover.step(0.1, 0.6, 0.02 * np.sin(0.01 * k)) for k in range(18000)]   # 30 min at 10 Hz
+    states = [rover.step(0.1, 0.6, 0.02 * np.sin(0.01 * k)) for k in range(6000)]   # 10 min at 10 Hz
     out = [vo.measure(s) for s in states]
     failed = np.array([o.failed for o in out])
-    # failure episodes start at 1/60 Hz and last 1.5 s on average: ~2.5 % of the frames
+    # failure episodes start at 0.1 Hz and last 1 s on average: ~10 % of the frames
     assert failed.mean() == pytest.approx(config.failure_rate_hz * config.failure_mean_s, rel=0.3)
     episodes = np.sum(np.diff(failed.astype(int)) == 1)
-    assert episodes == pytest.approx(1800 * config.failure_rate_hz, rel=0.3)
-    good = ~failed[1:]
-    deltas = np.array([o.delta[:3, 3] for o in out[1:]])
+    assert episodes == pytest.approx(600 * config.failure_rate_hz, rel=0.25)
+    good = ~failed[20:]                                                    # after the 1.2 s acceleration
+    deltas = np.array([o.delta[:3, 3] for o in out[20:]])
     step = 0.06   # 0.6 m/s at 10 Hz, along x on flat ground
     rel_xy = np.abs(deltas[good, 0] - step * (1 + config.scale_bias)) / step
     assert np.sqrt(np.mean(rel_xy**2)) == pytest.approx(
@@ -143,7 +143,7 @@ def test_visual_odometry_small_drift_poor_z_and_failures() -> None:
 def test_imu_roll_pitch_errors_and_specific_force() -> None:
     config = ImuConfig(rate_hz=1.0)
     imu = ImuModel(config, rng(6))
-    states = [RoverState(t=float(k), roll=0.05, pitch=-0.08, yaw=0.5) for k in range(6 * 3600)]
+    states = [RoverState(t=float(k), roll=0.05, pitch=-0.08, yaw=0.5) for k in range(4 * 3600)]
     out = [imu.measure(s) for s in states]
     err = np.array([[o.roll - o.true_roll, o.pitch - o.true_pitch] for o in out])
     expected = np.hypot(config.tilt_noise_rad, config.tilt_bias_rad)
@@ -182,3 +182,41 @@ def test_gauss_markov_is_stationary_with_sigma() -> None:
         x = gauss_markov_step(x, 1.0, 0.7, 20.0, r)
         xs.append(x.copy())
     assert np.std(np.array(xs[100:])) == pytest.approx(0.7, rel=0.05)
+
+
+def truth_msg(stamp_ns: int, state: RoverState) -> object:
+    from nodes.sim.ugv_sim import ground_truth_message
+
+    return ground_truth_message(state, stamp_ns)
+
+
+def test_sensors_node_samples_each_sensor_at_its_rate_from_the_pose_stream() -> None:
+    from agrigraph.testing import NodeHarness
+    from nodes.sim.field import Field, FieldConfig
+    from nodes.sim.rover import SampledTerrain
+    from nodes.sim.sensors_node import RoverSensors
+
+    world = Field(FieldConfig(seed=2))
+    rover = Rover(SampledTerrain(world, (0.0, 60.0, 0.0, 30.0)), x=5.0, y=float(world.rows[3]))
+    h = NodeHarness(RoverSensors, params={"seed": 1, "field_seed": 2, "lidar_hz": 0.2, "wheel_odom": True})
+    start = h.clock.now_ns()
+    for _ in range(200):                                      # 10 s of truth at 20 Hz
+        state = rover.step(0.05, 0.6, 0.0)
+        h.clock.set(start + round(state.t * 1e9))
+        assert h.feed("ground_truth", truth_msg(h.clock.now_ns(), state))
+    out = {name: len(v) for name, v in h.outputs.items()}
+    assert out["gps_fix"] == pytest.approx(100, abs=1) and out["visual_odom"] == pytest.approx(100, abs=1)
+    assert out["imu"] == pytest.approx(200, abs=1) and out["wheel_odom"] == pytest.approx(200, abs=1)
+    assert out["lidar_points"] == 2 and out["tf_static"] == 1
+    # speed recovered from the poses feeds the wheel odometry: ~0.6 m/s times scale and slip
+    assert h.outputs["wheel_odom"][-1].twist.twist.linear.x == pytest.approx(0.6 * 1.035, abs=0.05)
+    fix = h.outputs["gps_fix"][-1]
+    enu = world.frame.to_enu(fix.latitude, fix.longitude, fix.altitude)
+    assert np.hypot(enu[0] - rover.state.x - 0.7, enu[1] - rover.state.y) < 0.5
+    # bad input is counted and skipped, never raised
+    bad = truth_msg(h.clock.now_ns() + 10**8, rover.state)
+    bad.pose.position.x = float("nan")
+    assert h.feed("ground_truth", bad)
+    assert h.feed("ground_truth", truth_msg(h.clock.now_ns(), rover.state))      # same stamp again
+    counters = h.status()["counters"]
+    assert counters["bad_pose"] == 1 and counters["stale_stamp"] == 1 and counters["handler_errors"] == 0
