@@ -155,7 +155,7 @@ def client_main(args: argparse.Namespace) -> None:
                 time.sleep(0.002)
         client.drive(0.3, 0.3, 0.0)
         phases["silence"] = time.monotonic_ns()
-        time.sleep(2.0)  # watchdog -> zero speed -> the rover brakes to a stop
+        time.sleep(1.6)  # watchdog (0.25 s) -> zero speed -> the rover brakes to a stop (0.6 s from 0.3 m/s)
         print("querying status", flush=True)
         status = {"driver": client.status("can_driver"), "rover": client.status("sim_rover")}
         with client.lock:

@@ -27,7 +27,7 @@ TRIALS = 3
 
 @pytest.fixture(scope="module", params=[pytest.param("udp_multicast", marks=needs_netns), "unix"])
 def hil(request, tmp_path_factory):
-    return run_loopback(tmp_path_factory.mktemp("hil"), transport=request.param, drive_s=2.5, trials=TRIALS,
+    return run_loopback(tmp_path_factory.mktemp("hil"), transport=request.param, drive_s=1.5, trials=TRIALS,
                         timeout_s=150.0)
 
 
@@ -63,7 +63,7 @@ def test_watchdog_zeroes_speed_and_the_rover_stops(hil):
     assert hil["odom"][-1][6] == 0.0
     assert hil["counters"]["driver"]["watchdog_trips"] == 1
     silence = hil["phases"]["silence"]
-    late = [(x, y) for t, x, y in hil["truth"] if t > silence + 1.5e9]
+    late = [(x, y) for t, x, y in hil["truth"] if t > silence + 1.2e9]
     assert len(late) > 10 and math.dist(late[0], late[-1]) < 1e-6
 
 
