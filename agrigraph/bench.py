@@ -81,8 +81,9 @@ def run_bus_bench(counts: dict[str, int] | None = None, endpoint: str = "tcp/127
             message = _payload_message(size)
             raw = msgs.serialize(message)
             pub = bus.publisher(f"/bench/s{name}", "sensor_msgs/msg/Image")
-            raw_pub = bus.session.declare_publisher(f"bench_raw/{name}", congestion_control=zenoh.CongestionControl.BLOCK,
-                                                    reliability=zenoh.Reliability.RELIABLE, express=True)
+            raw_pub = bus.session.declare_publisher(
+                f"bench_raw/{name}", congestion_control=zenoh.CongestionControl.BLOCK,
+                reliability=zenoh.Reliability.RELIABLE, express=True)
             time.sleep(0.5)
             gap = 0.002 if size < 1000 else 0.02
             for _ in range(counts[name]):

@@ -13,6 +13,7 @@ during a lockstep replay an 8-byte replay token (u64 LE) follows.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -265,9 +266,7 @@ class Bus:
     def close(self) -> None:
         """Close the session (undeclares everything it declared)."""
         for item in reversed(self._declared):
-            try:
+            with contextlib.suppress(zenoh.ZError):
                 item.undeclare()
-            except zenoh.ZError:
-                pass
         self._declared.clear()
         self.session.close()

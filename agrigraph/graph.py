@@ -80,6 +80,9 @@ class _LineLoader(yaml.SafeLoader):
         out.key_lines = {}
         for key_node, value_node in node.value:
             key = self.construct_object(key_node, deep=True)
+            if not isinstance(key, str | int | float | bool | None):
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"mapping keys must be scalars, found {type(key).__name__}", key_node.start_mark)
             if key in out:
                 raise yaml.constructor.ConstructorError(
                     None, None, f"duplicate key {key!r}", key_node.start_mark)
@@ -181,7 +184,8 @@ class _Checker:
     def unknown_keys(self, mapping: _Map, allowed: set[str], what: str) -> None:
         for key in mapping:
             if key not in allowed:
-                self.error(mapping.line_of(key), f"unknown key {key!r} in {what} (allowed: {', '.join(sorted(allowed))})")
+                self.error(mapping.line_of(key),
+                           f"unknown key {key!r} in {what} (allowed: {', '.join(sorted(allowed))})")
 
 
 def load_graph(path: str | Path, text: str | None = None) -> Graph:
@@ -202,14 +206,15 @@ def check_graph(path: str | Path, text: str | None = None) -> tuple[Graph | None
     except OSError as exc:
         return None, [Problem(file, 0, f"cannot read graph: {exc.strerror or exc}")]
     try:
-        doc = yaml.load(source, Loader=_LineLoader)  # noqa: S506 - _LineLoader is a SafeLoader
+        doc = yaml.load(source, Loader=_LineLoader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         line = mark.line + 1 if mark is not None else 0
         reason = getattr(exc, "problem", None) or str(exc)
         return None, [Problem(file, line, f"bad YAML: {reason}")]
     if not isinstance(doc, _Map):
-        return None, [Problem(file, getattr(doc, "line", 1), "a graph file must be a YAML mapping with 'graph' and 'nodes'")]
+        return None, [Problem(file, getattr(doc, "line", 1),
+                              "a graph file must be a YAML mapping with 'graph' and 'nodes'")]
     ck.unknown_keys(doc, GRAPH_KEYS, "the graph")
     graph = Graph(name="", file=file)
     name = doc.get("graph")
@@ -254,7 +259,7 @@ def _check_external(ck: _Checker, doc: _Map, graph: Graph) -> None:
     ext = doc.get("external")
     if ext is None:
         return
-    items = {t: None for t in ext} if isinstance(ext, list) else ext
+    items = dict.fromkeys(ext) if isinstance(ext, list) and all(isinstance(t, str) for t in ext) else ext
     if not isinstance(items, dict):
         ck.error(doc.line_of("external"), "'external' must be a list of topics or a mapping topic: type")
         return
@@ -383,14 +388,15 @@ def _check_restart(ck: _Checker, node: _Map, node_id: str) -> RestartPolicy:
     ck.unknown_keys(spec, RESTART_KEYS, f"node {node_id!r}: 'restart'")
     name = spec.get("policy", "never")
     if name not in ("never", "on-failure"):
-        ck.error(spec.line_of("policy"), f"node {node_id!r}: restart policy must be 'never' or 'on-failure', got {name!r}")
+        ck.error(spec.line_of("policy"),
+                 f"node {node_id!r}: restart policy must be 'never' or 'on-failure', got {name!r}")
     else:
         policy.policy = name
     for key, kind, low in (("max_restarts", int, 0), ("backoff_s", float, 0.0), ("backoff_max_s", float, 0.0)):
         if key in spec:
             value = spec[key]
-            if isinstance(value, bool) or not isinstance(value, int | float) or (kind is int and not isinstance(value, int)) \
-                    or value < low:
+            wrong_kind = not isinstance(value, int if kind is int else int | float) or isinstance(value, bool)
+            if wrong_kind or value < low:
                 ck.error(spec.line_of(key), f"node {node_id!r}: restart {key} must be a {kind.__name__} >= {low}, "
                                             f"got {value!r}")
             else:
@@ -400,7 +406,8 @@ def _check_restart(ck: _Checker, node: _Map, node_id: str) -> RestartPolicy:
 
 def _check_wiring(ck: _Checker, doc: _Map, graph: Graph) -> None:
     producers: dict[str, tuple[str, str, int]] = {}  # topic -> (type, node, line)
-    raw_nodes = {n.get("id"): n for n in doc.get("nodes") or [] if isinstance(n, _Map)}
+    listed = doc.get("nodes") if isinstance(doc.get("nodes"), list) else []
+    raw_nodes = {n.get("id"): n for n in listed if isinstance(n, _Map) and isinstance(n.get("id"), str)}
     for node in graph.nodes:
         raw = raw_nodes[node.id]
         outputs = raw.get("outputs") if isinstance(raw.get("outputs"), _Map) else None
@@ -422,8 +429,9 @@ def _check_wiring(ck: _Checker, doc: _Map, graph: Graph) -> None:
             typename = node.input_types[port]
             if topic in producers:
                 if producers[topic][0] != typename:
+                    other_type, other_node, other_line = producers[topic]
                     ck.error(line, f"type clash on {topic}: node {node.id!r} input {port!r} takes {typename}, node "
-                                   f"{producers[topic][1]!r} publishes {producers[topic][0]} (line {producers[topic][2]})")
+                                   f"{other_node!r} publishes {other_type} (line {other_line})")
             elif topic in graph.external:
                 ext_type = graph.external[topic]
                 if ext_type is not None and ext_type != typename:

@@ -8,6 +8,7 @@ a node that fails for good fails the launch, and the exit code names it.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import signal
@@ -223,10 +224,8 @@ class Launcher:
                 for child in running:
                     child.failed = child.failed or "did not stop on SIGINT/SIGTERM (killed)"
             for child in running:
-                try:
+                with contextlib.suppress(ProcessLookupError):
                     os.killpg(child.process.pid, sig)
-                except ProcessLookupError:
-                    pass
             end = time.monotonic() + wait
             while running and time.monotonic() < end:
                 running = [c for c in running if c.process.poll() is None]

@@ -54,7 +54,7 @@ def register_definition(typename: str, text: str) -> None:
     """Register a type from a rosbag2 ``ros2msg`` schema (dependencies after ``MSG: pkg/Name`` lines)."""
     types: dict[str, Any] = {}
     name, body = typename, []
-    for line in text.splitlines() + ["=" * 8]:
+    for line in [*text.splitlines(), "=" * 8]:
         if line.startswith("====="):
             if name is not None and not known(_full_name(name)):
                 types.update(get_types_from_msg("\n".join(body), _full_name(name)))
@@ -126,9 +126,15 @@ def _cached_defaults(typename: str) -> tuple[tuple[str, tuple], ...]:
     return tuple((name, ftype) for name, ftype in fields)
 
 
+# Non-zero defaults that the .msg files declare (rosbags keeps constants, not field defaults).
+_FIELD_DEFAULTS: dict[str, dict[str, Any]] = {"geometry_msgs/msg/Quaternion": {"w": 1.0}}
+
+
 def new(typename: str, **fields: Any) -> Any:
-    """Build a message of ``typename``; fields not given take ROS 2 defaults (0, "", empty, nested)."""
+    """Build a message of ``typename``; fields not given take ROS 2 defaults (0, "", empty, nested;
+    an identity quaternion)."""
     cls = get(typename)
+    fields = {**_FIELD_DEFAULTS.get(typename, {}), **fields}
     spec = _cached_defaults(typename)
     names = {name for name, _ in spec}
     unknown = set(fields) - names

@@ -94,7 +94,7 @@ class Timer:
             period = 1.0 / rate
         if not period > 0:
             raise ValueError(f"timer {self.name!r}: period must be > 0, got {period}")
-        return int(round(period * 1e9))
+        return round(period * 1e9)
 
 
 class BoundOutput:

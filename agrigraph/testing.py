@@ -43,7 +43,7 @@ class NodeHarness:
 
     def advance(self, seconds: float) -> int:
         """Move the clock forward, firing due timers at their scheduled times; returns how many fired."""
-        target = self.clock.now_ns() + int(round(seconds * 1e9))
+        target = self.clock.now_ns() + round(seconds * 1e9)
         fired = self.dispatcher.fire_due_timers(target, set_time=self.clock.set)
         self.clock.set(target)
         return fired

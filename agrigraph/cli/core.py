@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import logging
 import signal
 import sys
@@ -185,7 +186,8 @@ def _shorten(value: Any, limit: int) -> Any:
     if isinstance(value, dict):
         return {k: _shorten(v, limit) for k, v in value.items()}
     if isinstance(value, list):
-        return [_shorten(v, limit) for v in value[:limit]] + ([f"... ({len(value)} items)"] if len(value) > limit else [])
+        more = [f"... ({len(value)} items)"] if len(value) > limit else []
+        return [_shorten(v, limit) for v in value[:limit]] + more
     return value
 
 
@@ -244,7 +246,7 @@ def hz(args: argparse.Namespace) -> int:
             with lock:
                 window = list(stamps)
             if len(window) >= 2:
-                gaps = [b - a for a, b in zip(window, window[1:], strict=False)]
+                gaps = [b - a for a, b in itertools.pairwise(window)]
                 rate = (len(window) - 1) / (window[-1] - window[0])
                 print(f"{args.topic}: {rate:.2f} Hz  min {min(gaps) * 1e3:.1f} ms  max {max(gaps) * 1e3:.1f} ms  "
                       f"window {len(window)}", flush=True)

@@ -44,7 +44,7 @@ nodes:
         status = next(iter(bus.query(status_key).values()))
         assert status["counters"]["handler_errors"] == 0
         assert status["handlers"]["values"]["p99_ms"] >= status["handlers"]["values"]["p50_ms"] > 0
-        assert f"agrigraph/_node/sink" in bus.liveliness("agrigraph/_node/*")
+        assert "agrigraph/_node/sink" in bus.liveliness("agrigraph/_node/*")
     finally:
         bus.close()
         proc.terminate()
