@@ -34,6 +34,7 @@ _PROFILE_NEAR_M = 20.0
 _PROFILE_GROWTH = 1.06
 _BISECTIONS = 10
 _NEWTON = 3
+_CONVERGED_M = 1e-3  # terrain residual a refined hit must reach
 _GROWTH_KNOTS = np.linspace(0.0, 1.0, 6)
 _CALIBRATION_SEEDS = 6
 
@@ -230,7 +231,9 @@ def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_ra
         resid = p[:, 2] - world.height(p[:, 0], p[:, 1])
         rate = d[:, 2] - gxs * d[:, 0] - gys * d[:, 1]
         t = t - resid / np.where(np.abs(rate) < 1e-6, -1e-6, rate)
-    result[r] = t
+    p = origin + t[:, None] * d
+    converged = (np.abs(p[:, 2] - world.height(p[:, 0], p[:, 1])) < _CONVERGED_M) & (t > 0)
+    result[r[converged]] = t[converged]  # a grazing ray whose refinement diverged returns nothing
     return result
 
 
