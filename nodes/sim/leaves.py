@@ -115,7 +115,7 @@ def pinnate_leaves(
     n_links = max(pairs + 1, 4)
     points, tangents = vein_chains(length, n_links, heading, elevation, bend_std, curl, rng, origin)
     s = np.linspace(0.0, 1.0, n_links + 1)
-    half = 0.5 * np.maximum(rachis_width[:, None] * np.clip(1.2 - s, 0.6, 1.0), 0.0005)  # stays above a pixel
+    half = 0.5 * np.maximum(rachis_width[:, None] * np.clip(1.2 - s, 0.6, 1.0), 0.0007)  # stays above 3 pixels
     parts = _as_leaves(outlines_from_chains(points, tangents, half), points, half)
     joints = np.linspace(1, n_links, pairs).round().astype(int)
     # leaflets: (rachis, pair, side); the pair on the last joint is a single terminal leaflet

@@ -62,7 +62,7 @@ class CameraResponse:
 
     gain: tuple[float, float, float, float] = (313.0, 300.0, 250.0, 339.0)
     offset: tuple[float, float, float, float] = (32.0, 20.0, 10.0, 20.4)
-    noise_std: float = 9.0  # DN before the optical blur (about 3.4 DN after it): read, shot noise, grain
+    noise_std: float = 12.0  # DN before the optical blur (about 4.5 DN after it): read, shot noise, grain
     vignetting: float = 0.25  # relative falloff in the image corners
     blur: bool = True  # slight optical blur (3-tap binomial)
 
@@ -220,7 +220,7 @@ def _packed(plant: PlantInstance) -> _PackedPlant:
     half = np.maximum.reduceat(np.concatenate([p.half_width for p in parts]), first)
     rng = np.random.default_rng([int(plant.seed) & 0xFFFFFFFF, 13])
     return _PackedPlant(np.concatenate([p.outline for p in parts]), np.array([len(p.outline) for p in parts]),
-                        keys, half, rng.uniform(0.85, 1.15, len(parts)), rng.lognormal(0.0, 0.25, len(parts)))
+                        keys, half, rng.uniform(0.85, 1.15, len(parts)), rng.lognormal(0.0, 0.4, len(parts)))
 
 
 @dataclass

@@ -44,7 +44,7 @@ class SynthConfig:
     plant_spacing_m: tuple[float, float] = (0.04, 0.08)  # in-row spacing of the crop
     missing: float = 0.25  # probability that a crop position is empty
     crop_growth: tuple[float, float] = (0.15, 0.55)
-    weeds_per_m2: tuple[float, float] = (30.0, 150.0)
+    weeds_per_m2: tuple[float, float] = (25.0, 120.0)
     weed_growth: tuple[float, float] = (0.2, 0.7)
 
     def __post_init__(self) -> None:
@@ -189,7 +189,7 @@ class ImageStatistics:
             self.sums[name] += [m.sum(), rv.sum(), (rv**2).sum(), nv.sum(), (nv**2).sum(), dv.sum(), (dv**2).sum()]
             self.ndvi_hist[name] += np.histogram(dv, bins=200, range=(-1.0, 1.0))[0]
         for name, value in (("crop", 1), ("weed", 2)):
-            comp, count = ndimage.label(labels == value)
+            comp, count = ndimage.label(labels == value, structure=np.ones((3, 3)))  # 8-connected
             if count:
                 sizes = np.bincount(comp.ravel())[1:]
                 self.areas[name] += [int(v) for v in sizes[sizes >= 50]]

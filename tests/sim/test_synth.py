@@ -9,11 +9,24 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from agrigraph.cli.main import main
+from agrigraph.cli import Commands
+from nodes.sim import synth_cli
 from nodes.sim.synth import ImageStatistics, SynthConfig, false_colour, render_sample, sample_files, sample_scene
-from nodes.sim.synth_cli import cwfid_statistics
 
 SMALL = {"width": 324, "height": 242}
+
+
+def main(argv: list[str]) -> int:
+    """This room's commands only (so another room's broken CLI module cannot fail these tests)."""
+    commands = Commands()
+    synth_cli.register(commands)
+    return commands.run(argv)
+
+
+def test_commands_are_registered_in_the_main_cli() -> None:
+    from agrigraph.cli.main import COMMAND_MODULES
+
+    assert "nodes.sim.synth_cli" in COMMAND_MODULES
 
 
 def _png(data: bytes) -> np.ndarray:
@@ -125,12 +138,12 @@ def test_cwfid_statistics_read_a_cwfid_style_folder(tmp_path: Path) -> None:
     ann[img.labels == 1] = (0, 255, 0)
     ann[img.labels == 2] = (255, 0, 0)
     Image.fromarray(ann).save(tmp_path / "annotations" / "001_annotation.png")
-    real = cwfid_statistics(tmp_path)
+    real = synth_cli.cwfid_statistics(tmp_path)
     direct = ImageStatistics()
     direct.add(img.rgb[..., 0], img.nir, img.labels)
     assert real == direct.summary()
     with pytest.raises(FileNotFoundError):
-        cwfid_statistics(tmp_path / "missing")
+        synth_cli.cwfid_statistics(tmp_path / "missing")
 
 
 def test_bench_render_prints_one_json_line(capsys) -> None:
