@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from agrigraph.cli import Commands, print_json
-from nodes.sim.ugv_sim import UgvSimConfig, write_recording
+from nodes.sim.ugv_sim import UgvSimConfig, gps_error_stats, write_recording
 
 
 def add_ugv_args(parser: argparse.ArgumentParser) -> None:
@@ -39,7 +39,27 @@ def run_ugv(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_stats_args(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``sim ugv-stats``."""
+    parser.add_argument("recording", metavar="FILE.mcap", help="a recording with GNSS and ground truth")
+    parser.add_argument("--json", action="store_true", help="print the statistics as one JSON line")
+
+
+def run_stats(args: argparse.Namespace) -> int:
+    """Print the raw GNSS error statistics of a recording."""
+    stats = gps_error_stats(args.recording)
+    if args.json:
+        print_json(stats)
+    else:
+        print(f"{stats['fixes']} fixes over {stats['duration_s']:.0f} s: RMSE {stats['rmse_gps_m']:.3f} m "
+              f"(horizontal {stats['rmse_gps_h_m']:.3f} m, vertical {stats['rmse_gps_v_m']:.3f} m), "
+              f"status share {stats['status_share']}")
+    return 0
+
+
 def register(commands: Commands) -> None:
-    """Add ``sim ugv``."""
+    """Add ``sim ugv`` and ``sim ugv-stats``."""
     commands.add("sim ugv", run_ugv, configure=add_ugv_args,
                  help="simulate the ground robot over the field and record a localization dataset")
+    commands.add("sim ugv-stats", run_stats, configure=add_stats_args,
+                 help="raw GNSS error of a recording against its ground truth")

@@ -82,8 +82,8 @@ class GnssConfig:
     fix: GnssErrorModel = RTK_FIX
     float_: GnssErrorModel = RTK_FLOAT
     ppp: GnssErrorModel = PPP
-    mean_fix_s: float = 60.0
-    mean_float_s: float = 20.0
+    mean_fix_s: float = 24.0
+    mean_float_s: float = 8.0
     outage: tuple[float, float] | None = None   # (start_s, end_s): RTK degrades to PPP-like errors
 
     def __post_init__(self) -> None:

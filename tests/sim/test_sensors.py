@@ -50,7 +50,7 @@ def test_rtk_rmse_matches_thesis_table_3_1() -> None:
     assert rmse(err) == pytest.approx(0.13, rel=0.2)
     fixed = status == STATUS_GBAS_FIX
     assert set(np.unique(status)) == {STATUS_GBAS_FIX, STATUS_SBAS_FIX}
-    assert fixed.mean() == pytest.approx(0.75, abs=0.1)                  # 60 s fix / 20 s float
+    assert fixed.mean() == pytest.approx(0.75, abs=0.1)                  # 24 s fix / 8 s float
     assert rmse(err[fixed]) == pytest.approx(config.fix.rmse_3d_m, rel=0.2)    # few cm
     assert rmse(err[fixed]) < 0.05
     assert rmse(err[~fixed]) == pytest.approx(config.float_.rmse_3d_m, rel=0.2)

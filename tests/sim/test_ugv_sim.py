@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from agrigraph import msgs
 from agrigraph.cli.main import main as cli_main
-from agrigraph.record import read_messages
+from agrigraph.record import McapWriter, read_messages
 from nodes.sim.ugv_sim import EXTRINSICS, START_NS, TOPIC_TYPES, UgvSimConfig, UgvSimulation, outage_window
 
 CONTRACT = {  # docs/contracts.md, "Topic contract (UGV)"
@@ -131,3 +131,19 @@ def test_cli_writes_a_recording(recording, capsys: pytest.CaptureFixture[str]) -
                      "-o", str(cli_path), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["messages"] > 10 and summary["sim_s"] == pytest.approx(1.0, abs=0.06)
+
+
+def test_gps_error_stats_of_a_recording(recording) -> None:
+    from nodes.sim.ugv_sim import gps_error_stats
+
+    path, config, _ = recording
+    stats = gps_error_stats(path)
+    assert stats["fixes"] == pytest.approx(10 * config.sensors.gnss.rate_hz, abs=1)
+    assert 0.0 < stats["rmse_gps_m"] < 0.4
+    assert stats["rmse_gps_m"] ** 2 == pytest.approx(stats["rmse_gps_h_m"] ** 2 + stats["rmse_gps_v_m"] ** 2)
+    assert set(stats["status_share"]) <= {"1", "2"}
+    empty = path.with_suffix(".empty.mcap")
+    with McapWriter(empty):
+        pass
+    with pytest.raises(ValueError, match="needs /tf_static"):
+        gps_error_stats(empty)
