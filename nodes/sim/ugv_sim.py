@@ -409,14 +409,14 @@ class UgvSimulation:
 
 
 def write_recording(config: UgvSimConfig, path: str | Path, *, progress_bar: bool = True) -> dict[str, Any]:
-    """Run the simulation into an MCAP file; returns a summary (messages, simulated and wall seconds)."""
+    """Run the simulation into an MCAP file; returns a summary (messages, simulated, wall and CPU seconds)."""
     import time
 
     from agrigraph.cli import progress
     from agrigraph.record import McapWriter
 
     sim = UgvSimulation(config)
-    wall0, count, last_ns = time.perf_counter(), 0, START_NS
+    wall0, cpu0, count, last_ns = time.perf_counter(), time.process_time(), 0, START_NS
     with McapWriter(path) as writer:
         steps = progress(sim.steps(), total=sim.n_steps, desc="sim ugv") if progress_bar else sim.steps()
         for batch in steps:
@@ -425,7 +425,7 @@ def write_recording(config: UgvSimConfig, path: str | Path, *, progress_bar: boo
                 count += 1
                 last_ns = stamp
     return {"messages": count, "sim_s": (last_ns - START_NS) / 1e9, "wall_s": time.perf_counter() - wall0,
-            "path": str(path), "outage_s": sim.sensors.config.gnss.outage}
+            "cpu_s": time.process_time() - cpu0, "path": str(path), "outage_s": sim.sensors.config.gnss.outage}
 
 
 def gps_error_stats(path: str | Path) -> dict[str, Any]:
