@@ -10,13 +10,13 @@ On-disk format (docs/sim-render.md): ``DIR/NNNNN_rgb.png`` (RGB), ``DIR/NNNNN_ni
 
 from __future__ import annotations
 
-import io
 import json
+import struct
+import zlib
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
 from scipy import ndimage
 
 from nodes.sim.plants import PlantInstance, species_look
@@ -134,21 +134,38 @@ def false_colour(red: np.ndarray, nir: np.ndarray) -> np.ndarray:
     return np.stack([red, nir, red], axis=-1)
 
 
-def _png(array: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    Image.fromarray(array).save(buf, format="PNG", compress_level=1)
-    return buf.getvalue()
+def encode_png(array: np.ndarray) -> bytes:
+    """8-bit grey (HxW) or RGB (HxWx3) PNG with the 'Up' row filter and fast zlib level 1.
+
+    Twice as fast as Pillow's encoder on noisy camera images (measured in docs/sim-render.md);
+    any PNG reader (Pillow, libpng) decodes it.
+    """
+    if array.dtype != np.uint8 or array.ndim not in (2, 3) or (array.ndim == 3 and array.shape[2] != 3):
+        raise ValueError(f"encode_png: need HxW or HxWx3 uint8, got {array.dtype} {array.shape}")
+    h, w = array.shape[:2]
+    rows = np.ascontiguousarray(array).reshape(h, -1)
+    filtered = np.empty((h, rows.shape[1] + 1), np.uint8)
+    filtered[:, 0] = 2  # filter type Up: each byte minus the byte above it (mod 256)
+    filtered[0, 1:] = rows[0]
+    np.subtract(rows[1:], rows[:-1], out=filtered[1:, 1:])
+
+    def chunk(tag: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data))
+
+    header = struct.pack(">IIBBBBB", w, h, 8, 0 if array.ndim == 2 else 2, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(filtered.tobytes(), 1))
+            + chunk(b"IEND", b""))
 
 
 def sample_files(config: SynthConfig, seed: int, index: int) -> dict[str, bytes]:
     """PNG bytes of sample ``index``: file name -> content, per ``config.channels``."""
     img = render_sample(config, seed, index)
     name = f"{index:05d}"
-    files = {f"{name}_labels.png": _png(img.labels), f"{name}_rgb.png": _png(img.rgb)}
+    files = {f"{name}_labels.png": encode_png(img.labels), f"{name}_rgb.png": encode_png(img.rgb)}
     if config.channels in ("rgbnir", "rnir"):
-        files[f"{name}_nir.png"] = _png(img.nir)
+        files[f"{name}_nir.png"] = encode_png(img.nir)
     if config.channels == "rnir":
-        files[f"{name}_rnir.png"] = _png(false_colour(img.rgb[..., 0], img.nir))
+        files[f"{name}_rnir.png"] = encode_png(false_colour(img.rgb[..., 0], img.nir))
     return files
 
 

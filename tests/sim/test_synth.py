@@ -152,3 +152,15 @@ def test_bench_render_prints_one_json_line(capsys) -> None:
     assert result["images"] == 1 and result["width"] == 1296 and result["height"] == 966
     assert result["ms_per_image_p50"] > 0 and result["cpu_ms_per_image_p50"] > 0
     assert 0.0 < result["vegetation_share_p50"] < 0.5
+
+
+def test_png_encoder_round_trips_through_pillow() -> None:
+    from nodes.sim.synth import encode_png
+
+    rng = np.random.default_rng(0)
+    for array in (rng.integers(0, 256, (37, 53, 3), dtype=np.uint8), rng.integers(0, 256, (5, 7), dtype=np.uint8),
+                  np.zeros((1, 1), np.uint8)):
+        assert np.array_equal(_png(encode_png(array)), array)
+    for bad in (np.zeros((4, 4), np.float32), np.zeros((4, 4, 4), np.uint8), np.zeros(4, np.uint8)):
+        with pytest.raises(ValueError, match="encode_png"):
+            encode_png(bad)
