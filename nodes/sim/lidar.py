@@ -35,6 +35,8 @@ _PROFILE_GROWTH = 1.06
 _BISECTIONS = 10
 _NEWTON = 3
 _CONVERGED_M = 1e-3  # terrain residual a refined hit must reach
+_STEEP_HORIZ = 0.5  # rays with a smaller horizontal component (> 60 deg from horizontal) are 'steep'
+_STEEP_STEP_M = 0.25
 _GROWTH_KNOTS = np.linspace(0.0, 1.0, 6)
 _CALIBRATION_SEEDS = 6
 
@@ -177,19 +179,16 @@ def _terrain_grid(world: LidarWorld, origin: np.ndarray, max_range: float) -> _T
     return grid
 
 
-def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_range: float) -> np.ndarray:
-    """Range along each world-frame unit ray to the terrain (inf where none within ``max_range``).
+def _bracket_shallow(grid: _TerrainGrid, origin: np.ndarray, dirs: np.ndarray,
+                     max_range: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ray indices, t_lo, t_hi) bracketing the first terrain crossing of near-horizontal rays.
 
     Rays are grouped by horizontal azimuth (``_AZ_BINS`` bins) and bracketed against one terrain
     profile per bin (samples every metre of horizontal distance up to 20 m, then 6 % farther
-    each; the terrain's features are tens of metres wide), then each ray is
-    refined on its own path: bisection on the bilinear grid, Newton on the exact terrain.
+    each; the terrain's features are tens of metres wide), inside the band of heights the
+    bin's profile takes.
     """
     horiz = np.hypot(dirs[:, 0], dirs[:, 1])
-    if np.any(horiz < 0.5):
-        raise ValueError("LiDAR rays steeper than 60 deg from the horizontal are not supported")
-    grid = _terrain_grid(world, origin, max_range)
-    ground = grid.at
     az = np.arctan2(dirs[:, 1], dirs[:, 0])
     bins = np.round((az + np.pi) / (2 * np.pi) * _AZ_BINS).astype(np.int64) % _AZ_BINS
     far = np.ceil(np.log(max(max_range, _PROFILE_NEAR_M) / _PROFILE_NEAR_M) / np.log(_PROFILE_GROWTH))
@@ -199,11 +198,9 @@ def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_ra
     used = np.unique(bins)
     phi_u = used * (2 * np.pi / _AZ_BINS) - np.pi
     profiles = np.zeros((_AZ_BINS, n_s))
-    profiles[used] = ground(origin[0] + np.cos(phi_u)[:, None] * s, origin[1] + np.sin(phi_u)[:, None] * s)
-    # A ray can only cross the terrain while it is inside the band of heights [zlo, zhi] its
-    # azimuth bin's profile takes (with a margin for the bin width).
+    profiles[used] = grid.at(origin[0] + np.cos(phi_u)[:, None] * s, origin[1] + np.sin(phi_u)[:, None] * s)
     slope = dirs[:, 2] / horiz
-    zlo, zhi = profiles.min(axis=1)[bins] - 0.05, profiles.max(axis=1)[bins] + 0.05
+    zlo, zhi = profiles.min(axis=1)[bins] - 0.05, profiles.max(axis=1)[bins] + 0.05  # margin: bin width
     with np.errstate(divide="ignore"):
         s_cap = np.where(slope > 0, (zhi - origin[2]) / slope,
                          np.where(slope < 0, (origin[2] - zlo) / -slope, np.inf))
@@ -214,15 +211,44 @@ def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_ra
     k = np.arange(counts.sum()) - np.repeat(starts, counts)
     below = origin[2] + slope[ray_of] * s[k] <= profiles[bins[ray_of], k]
     first = np.minimum.reduceat(np.where(below, k, n_s), starts)
-    hit = (first < counts) & (first > 0)  # starts above the ground, then crosses it
-    result = np.full(len(dirs), np.inf)
-    r = np.nonzero(hit)[0]
+    r = np.nonzero((first < counts) & (first > 0))[0]  # starts above the ground, then crosses it
+    return r, s[first[r] - 1] / horiz[r], s[first[r]] / horiz[r]
+
+
+def _bracket_steep(grid: _TerrainGrid, origin: np.ndarray, dirs: np.ndarray,
+                   max_range: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The same for steep rays: march along each ray in ``_STEEP_STEP_M`` steps through the band
+    of terrain heights around the sensor (a short stretch for a steep ray)."""
+    zlo, zhi = float(grid.z.min()) - 0.05, float(grid.z.max()) + 0.05
+    dz = dirs[:, 2]
+    t_cap = np.minimum(np.where(dz > 0, (zhi - origin[2]) / dz, (origin[2] - zlo) / -dz), max_range)
+    t = _STEEP_STEP_M * np.arange(int(np.ceil(max(float(t_cap.max(initial=0.0)), 0.0) / _STEEP_STEP_M)) + 2)
+    p = origin + t[None, :, None] * dirs[:, None, :]
+    below = (p[..., 2] <= grid.at(p[..., 0], p[..., 1])) & (t[None, :] <= t_cap[:, None] + _STEEP_STEP_M)
+    first = np.argmax(below, axis=1)
+    r = np.nonzero(below.any(axis=1) & (first > 0))[0]
+    return r, t[first[r] - 1], t[first[r]]
+
+
+def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_range: float) -> np.ndarray:
+    """Range along each world-frame unit ray to the terrain (inf where none within ``max_range``).
+
+    The first crossing is bracketed on a 1 m bilinear grid of the terrain (``_bracket_shallow``
+    for rays within 60 deg of the horizontal, ``_bracket_steep`` for the others), then refined on
+    the ray's own path: bisection on the grid, Newton on the exact terrain.
+    """
+    grid = _terrain_grid(world, origin, max_range)
+    steep = np.hypot(dirs[:, 0], dirs[:, 1]) < _STEEP_HORIZ
+    parts = [(np.nonzero(sel)[0], bracket(grid, origin, dirs[sel], max_range))
+             for sel, bracket in ((~steep, _bracket_shallow), (steep, _bracket_steep)) if sel.any()]
+    r = np.concatenate([idx[b[0]] for idx, b in parts])
+    lo = np.concatenate([b[1] for _, b in parts])
+    hi = np.concatenate([b[2] for _, b in parts])
     d = dirs[r]
-    lo, hi = s[first[r] - 1] / horiz[r], s[first[r]] / horiz[r]
     for _ in range(_BISECTIONS):
         mid = 0.5 * (lo + hi)
         p = origin + mid[:, None] * d
-        up = p[:, 2] > ground(p[:, 0], p[:, 1])
+        up = p[:, 2] > grid.at(p[:, 0], p[:, 1])
         lo, hi = np.where(up, mid, lo), np.where(up, hi, mid)
     t = 0.5 * (lo + hi)
     for _ in range(_NEWTON):  # exact terrain; slope from the grid (only affects convergence speed)
@@ -233,6 +259,7 @@ def terrain_hits(world: LidarWorld, origin: np.ndarray, dirs: np.ndarray, max_ra
         t = t - resid / np.where(np.abs(rate) < 1e-6, -1e-6, rate)
     p = origin + t[:, None] * d
     converged = (np.abs(p[:, 2] - world.height(p[:, 0], p[:, 1])) < _CONVERGED_M) & (t > 0)
+    result = np.full(len(dirs), np.inf)
     result[r[converged]] = t[converged]  # a grazing ray whose refinement diverged returns nothing
     return result
 

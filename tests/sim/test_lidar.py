@@ -44,10 +44,11 @@ def test_tilted_sensor_points_land_on_the_plane_and_noise_is_3cm() -> None:
     assert np.std(noisy.ranges - exact.ranges) == pytest.approx(0.03, rel=0.05)
 
 
-def test_terrain_hits_lie_on_the_terrain() -> None:
+@pytest.mark.parametrize("pitch", [0.02, 0.9])
+def test_terrain_hits_lie_on_the_terrain(pitch: float) -> None:
     f = Field(FieldConfig(seed=2, size_m=(120.0, 80.0), relief_m=3.0, **EMPTY))
     x, y = 60.0, 40.0
-    pose = pose_matrix(x, y, float(f.height(x, y)) + 1.0, 0.03, 0.02, 0.4)
+    pose = pose_matrix(x, y, float(f.height(x, y)) + 1.0, 0.03, pitch, 0.4)
     s = cast(f, pose, LidarModel(range_noise_m=0.0))
     w = s.points.astype(np.float64) @ pose[:3, :3].T + pose[:3, 3]
     assert len(w) > 10000
@@ -87,8 +88,20 @@ def test_seeded_and_bad_pose() -> None:
     bad[0, 3] = np.nan
     with pytest.raises(ValueError, match="finite 4x4"):
         cast(FLAT, bad)
-    with pytest.raises(ValueError, match="steeper"):
-        cast(FLAT, pose_matrix(100.0, 100.0, 1.0, 0.0, 1.4, 0.0))
+
+
+@pytest.mark.parametrize("pitch", [0.6, 1.4, -1.3])
+def test_any_mounting_tilt_hits_the_plane_exactly(pitch: float) -> None:
+    # pitched down 80 deg (or up): many rays are steep; ranges on the flat ground are 1 / -dz
+    model = LidarModel(range_noise_m=0.0)
+    pose = pose_matrix(100.0, 100.0, 1.0, 0.1, pitch, 0.3)
+    s = cast(FLAT, pose, model)
+    dz = (model.directions() @ pose[:3, :3].T)[:, 2]
+    expected = dz < -1.0 / model.max_range_m
+    assert len(s.ranges) == int(expected.sum())
+    np.testing.assert_allclose(np.sort(s.ranges), np.sort(1.0 / -dz[expected]), rtol=1e-9)
+    world = s.points.astype(np.float64) @ pose[:3, :3].T + pose[:3, 3]
+    np.testing.assert_allclose(world[:, 2], 0.0, atol=5e-5)
 
 
 @pytest.mark.parametrize("bad", [{"beams": 0}, {"azimuth_step_deg": 0.0}, {"min_range_m": 200.0},
