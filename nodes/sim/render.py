@@ -363,7 +363,7 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     shape = proj.shape
     reach = proj.footprint_radius()
     visible = [p for p in plants if np.hypot(p.x - proj.x, p.y - proj.y) <= reach + plant_radius(p)]
-    visible.sort(key=plant_radius)  # small plants first: the larger canopy covers them
+    visible.sort(key=lambda p: float(_packed(p).keys[:, :, 2].max()))  # low plants first: taller ones cover them
     painted = _paint(visible, proj)
     rows = np.arange(0, shape[0] + _STEP - 1, _STEP, dtype=np.float64)
     cols = np.arange(0, shape[1] + _STEP - 1, _STEP, dtype=np.float64)
