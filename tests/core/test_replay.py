@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 from pathlib import Path
@@ -82,7 +83,7 @@ def test_loop_repeats_with_a_monotonic_clock(recording: Path, buses) -> None:
     worker.join(10)
     assert [m.data for m in got["/a"][:80]] == list(range(40)) * 2
     clock = [msgs.stamp_ns(m.clock) for m in got["/clock"]]
-    assert all(b > a for a, b in zip(clock, clock[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(clock))
 
 
 def test_bad_options_are_refused() -> None:
