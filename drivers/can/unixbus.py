@@ -6,7 +6,11 @@ touch a network interface. A socket whose owner died is skipped and its file rem
 CAN controller, a bus does not receive its own frames.
 
 Wire format of one datagram: ``<d I B B`` (send time s, arbitration id, flags, DLC) + data; the
-receiver stamps frames with its own receive time, as a CAN controller does.
+receiver stamps frames with its own receive time, as a CAN controller does. The kernel queues
+only ``net.unix.max_dgram_qlen`` (often 10) datagrams per socket, so a reader thread moves them
+into a large in-process queue at once, and a sender waits up to ``send_timeout_s`` for room in a
+full peer queue. A peer that stays full is dropped like a frame on a busy bus, counted in the
+sender's ``tx_dropped``, and not waited for again during the next second.
 """
 
 from __future__ import annotations
@@ -19,7 +23,9 @@ import select
 import socket
 import struct
 import tempfile
+import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import can
@@ -53,7 +59,8 @@ def unpack_frame(datagram: bytes, channel: str, timestamp: float) -> can.Message
 class UnixDatagramBus(can.BusABC):
     """python-can bus shared by every process that opens the same channel name on this host."""
 
-    def __init__(self, channel: str = "agrigraph", root: str | os.PathLike | None = None, **kwargs: object) -> None:
+    def __init__(self, channel: str = "agrigraph", root: str | os.PathLike | None = None,
+                 queue_frames: int = 100_000, send_timeout_s: float = 0.01, **kwargs: object) -> None:
         if not channel or "/" in channel or channel.startswith("."):
             raise can.CanInitializationError(f"unix bus channel must be a plain name, got {channel!r}")
         self.directory = Path(root or DEFAULT_ROOT) / channel
@@ -62,11 +69,51 @@ class UnixDatagramBus(can.BusABC):
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         self.sock.bind(str(self.path))
         self.sock.setblocking(False)
+        self._tx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)  # blocking, waits SO_SNDTIMEO for room
+        usec = int(send_timeout_s * 1e6)
+        self._tx.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, struct.pack("ll", usec // 1_000_000,
+                                                                               usec % 1_000_000))
+        self._congested: dict[str, float] = {}
         self.channel_info = f"unix datagram bus {self.directory}"
         self._peers: list[str] = []
         self._peers_at = 0.0
         self.malformed = 0
+        self.tx_dropped = 0
+        self.rx_overflow = 0
+        self._queue: deque[can.Message] = deque()
+        self._queue_frames = queue_frames
+        self._ready = threading.Condition()
+        self._closing = False
+        self._reader = threading.Thread(target=self._read_loop, name=f"unixbus-{channel}", daemon=True)
+        self._reader.start()
         super().__init__(channel=channel, **kwargs)
+
+    def _read_loop(self) -> None:
+        while not self._closing:
+            try:
+                ready, _, _ = select.select([self.sock], [], [], 0.1)
+            except (OSError, ValueError):  # closed under us by shutdown
+                return
+            if not ready:
+                continue
+            while True:
+                try:
+                    datagram = self.sock.recv(_HEADER.size + 64 + 1)
+                except BlockingIOError:
+                    break
+                except OSError:
+                    return
+                try:
+                    frame = unpack_frame(datagram, self.channel_info, time.time())
+                except ValueError:
+                    self.malformed += 1  # not a frame: skip it
+                    continue
+                with self._ready:
+                    if len(self._queue) >= self._queue_frames:
+                        self._queue.popleft()
+                        self.rx_overflow += 1
+                    self._queue.append(frame)
+                    self._ready.notify()
 
     def _refresh_peers(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -78,41 +125,35 @@ class UnixDatagramBus(can.BusABC):
         """Send to every other bus on the channel; dead peers are dropped."""
         self._refresh_peers()
         datagram = pack_frame(msg)
+        now = time.monotonic()
         for peer in self._peers:
+            flags = socket.MSG_DONTWAIT if self._congested.get(peer, 0.0) > now else 0
             try:
-                self.sock.sendto(datagram, peer)
+                self._tx.sendto(datagram, flags, peer)
             except FileNotFoundError:
                 self._refresh_peers(force=True)
             except ConnectionRefusedError:  # bound by a process that died: nobody will read it
                 Path(peer).unlink(missing_ok=True)
                 self._refresh_peers(force=True)
             except OSError as exc:
-                if exc.errno not in (errno.EAGAIN, errno.ENOBUFS):  # a full peer queue drops, like a busy bus
+                if exc.errno not in (errno.EAGAIN, errno.ENOBUFS):
                     raise can.CanOperationError(f"unix bus send to {peer} failed: {exc}") from exc
+                self.tx_dropped += 1  # the peer's queue stayed full: lost, like on a busy bus
+                self._congested[peer] = now + 1.0
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        while True:
-            ready, _, _ = select.select([self.sock], [], [], timeout)
-            if not ready:
-                return None, False
-            try:
-                datagram = self.sock.recv(_HEADER.size + 64 + 1)
-            except BlockingIOError:
-                return None, False
-            try:
-                return unpack_frame(datagram, self.channel_info, time.time()), False
-            except ValueError:
-                self.malformed += 1  # not a frame: skip it and keep reading
-                timeout = 0
-
-    def fileno(self) -> int:
-        """The socket, for select-based notifiers."""
-        return self.sock.fileno()
+        with self._ready:
+            if not self._queue:
+                self._ready.wait(timeout)
+            return (self._queue.popleft() if self._queue else None), False
 
     def shutdown(self) -> None:
-        """Close the socket and remove its file."""
+        """Stop the reader, close the socket and remove its file."""
         super().shutdown()
+        self._closing = True
+        self._reader.join(1.0)
         self.sock.close()
+        self._tx.close()
         self.path.unlink(missing_ok=True)
         with contextlib.suppress(OSError):  # the last bus on the channel removes the directory
             self.directory.rmdir()

@@ -2,6 +2,7 @@
 
 import os
 import socket
+from pathlib import Path
 
 import can
 import pytest
@@ -81,3 +82,33 @@ def test_open_bus_unix_backend_and_directory_cleanup():
     a.shutdown()
     b.shutdown()
     assert not directory.exists()
+
+
+def test_a_burst_beyond_the_kernel_queue_is_received_or_counted_as_dropped(buses):
+    a, b = buses(), buses()
+    sent = 500  # the kernel queues only net.unix.max_dgram_qlen (often 10) datagrams per socket
+    for i in range(sent):
+        a.send(can.Message(arbitration_id=0x231, data=i.to_bytes(8, "little"), is_extended_id=False))
+    received = []
+    while (frame := b.recv(0.3)) is not None:
+        received.append(int.from_bytes(frame.data, "little"))
+    assert len(received) + a.tx_dropped == sent
+    assert received == sorted(received)  # in order
+    assert len(received) > sent // 2  # the reader thread drains the kernel queue while the burst goes on
+
+
+def test_a_stalled_peer_loses_frames_counted_and_does_not_hold_up_the_others(buses, tmp_path):
+    a, b = buses(), buses()
+    stalled = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    stalled.bind(str(tmp_path / "c" / "424242-0.sock"))  # bound, never read
+    qlen_file = Path("/proc/sys/net/unix/max_dgram_qlen")
+    qlen = int(qlen_file.read_text()) if qlen_file.exists() else None
+    for i in range(100):
+        a.send(can.Message(arbitration_id=0x311, data=i.to_bytes(8, "little"), is_extended_id=False))
+    received = 0
+    while b.recv(0.3) is not None:
+        received += 1
+    assert received == 100
+    if qlen is not None:
+        assert 100 - (qlen + 1) <= a.tx_dropped <= 100 - qlen  # the kernel queued qlen (+1) of them
+    stalled.close()
