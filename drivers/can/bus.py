@@ -81,7 +81,7 @@ class ReopeningBus:
     """
 
     def __init__(self, opener: Callable[[], can.BusABC], now_ns: Callable[[], int],
-                 count: Callable[[str], None], *, initial_backoff_s: float = 0.1,
+                 count: Callable[..., None], *, initial_backoff_s: float = 0.1,
                  max_backoff_s: float = 5.0) -> None:
         if not 0 < initial_backoff_s <= max_backoff_s:
             raise ValueError(f"back-off needs 0 < initial ({initial_backoff_s}) <= max ({max_backoff_s})")
@@ -141,6 +141,7 @@ class ReopeningBus:
         if not self.ensure_open():
             self.count("frames_not_sent")
             return False
+        dropped_before = getattr(self.bus, "tx_dropped", 0)
         try:
             self.bus.send(frame)
         except Exception as exc:
@@ -148,6 +149,9 @@ class ReopeningBus:
             self.count("frames_not_sent")
             return False
         self.count("frames_sent")
+        lost = getattr(self.bus, "tx_dropped", 0) - dropped_before
+        if lost:
+            self.count("peer_drops", lost)  # unix bus: a receiver whose queue stayed full
         return True
 
     def close(self) -> None:
