@@ -6,6 +6,8 @@ Everything works on arbitrary broadcastable coordinate arrays; no Python loop ov
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 _PERIOD = 256  # lattice period of one octave [cells]
@@ -17,10 +19,20 @@ _GX = np.ascontiguousarray(_GRADIENTS[:, 0])
 _GY = np.ascontiguousarray(_GRADIENTS[:, 1])
 
 
-def _permutation(seed: int, octave: int) -> np.ndarray:
-    """A seeded lattice hash table (doubled so two lookups never wrap)."""
+@lru_cache(maxsize=256)
+def lattice_gradients(seed: int, octave: int) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded gradient of every lattice cell: flat tables (x * 256 + y) of its x and y components.
+
+    Perlin's hash ``perm[perm[x] + y]`` of a seeded permutation picks one of 8 unit gradients;
+    it is tabulated once, so each corner costs two lookups.
+    """
     perm = np.random.default_rng([int(seed) & 0xFFFFFFFF, octave]).permutation(_PERIOD)
-    return np.concatenate([perm, perm])
+    cells = np.arange(_PERIOD)
+    hashed = np.concatenate([perm, perm])[perm[:, None] + cells[None, :]] & 7
+    gx, gy = _GX[hashed].ravel(), _GY[hashed].ravel()
+    gx.flags.writeable = False
+    gy.flags.writeable = False
+    return gx, gy
 
 
 def _fade(t: np.ndarray) -> np.ndarray:
@@ -28,31 +40,29 @@ def _fade(t: np.ndarray) -> np.ndarray:
     return t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
 
 
-def gradient_noise(x: np.ndarray, y: np.ndarray, perm: np.ndarray) -> np.ndarray:
+def gradient_noise(x: np.ndarray, y: np.ndarray, gradients: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     """Single-octave 2D Perlin gradient noise at lattice coordinates ``(x, y)``; roughly in [-1, 1].
 
-    ``perm`` is a doubled permutation table of length 512 (see ``_permutation``).
+    ``gradients`` are the lattice tables of ``lattice_gradients`` (period 256 cells).
     """
+    gx, gy = gradients
     x0f = np.floor(x)
     y0f = np.floor(y)
     fx = x - x0f
     fy = y - y0f
     xi = x0f.astype(np.int64) & (_PERIOD - 1)
     yi = y0f.astype(np.int64) & (_PERIOD - 1)
-    xi1 = (xi + 1) & (_PERIOD - 1)
+    row0 = xi * _PERIOD
+    row1 = ((xi + 1) & (_PERIOD - 1)) * _PERIOD
     yi1 = (yi + 1) & (_PERIOD - 1)
 
-    px0 = perm[xi]
-    px1 = perm[xi1]
+    def corner(index: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+        return gx[index] * dx + gy[index] * dy
 
-    def corner(px: np.ndarray, iy: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
-        h = perm[px + iy] & 7
-        return _GX[h] * dx + _GY[h] * dy
-
-    n00 = corner(px0, yi, fx, fy)
-    n10 = corner(px1, yi, fx - 1.0, fy)
-    n01 = corner(px0, yi1, fx, fy - 1.0)
-    n11 = corner(px1, yi1, fx - 1.0, fy - 1.0)
+    n00 = corner(row0 + yi, fx, fy)
+    n10 = corner(row1 + yi, fx - 1.0, fy)
+    n01 = corner(row0 + yi1, fx, fy - 1.0)
+    n11 = corner(row1 + yi1, fx - 1.0, fy - 1.0)
     u = _fade(fx)
     v = _fade(fy)
     nx0 = n00 + u * (n10 - n00)
@@ -95,9 +105,9 @@ def fractal_noise(
     norm = 0.0
     frequency = 1.0 / float(scale)
     for octave in range(int(octaves)):
-        perm = _permutation(seed, octave)
         offset = np.random.default_rng([int(seed) & 0xFFFFFFFF, octave, 1]).uniform(0.0, _PERIOD, 2)
-        total += amplitude * gradient_noise(xa * frequency + offset[0], ya * frequency + offset[1], perm)
+        total += amplitude * gradient_noise(xa * frequency + offset[0], ya * frequency + offset[1],
+                                            lattice_gradients(int(seed), octave))
         norm += amplitude
         amplitude *= persistence
         frequency *= lacunarity
