@@ -5,6 +5,8 @@ from collections import Counter
 import can
 import cantools
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from drivers.can import ROVER_DBC
 from drivers.can.dbc import load_dbc
@@ -121,3 +123,22 @@ def test_steering_from_yaw_rate_is_the_bicycle_model():
     assert steering_for_yaw_rate(1.0, 0.5, 1.4, 0.0) == pytest.approx(0.61072596)  # atan(0.7)
     assert steering_for_yaw_rate(-1.0, 0.5, 1.4, 0.0) == pytest.approx(-0.61072596)
     assert steering_for_yaw_rate(0.0, 0.5, 1.4, 0.3) == 0.3  # held while (almost) standing
+
+
+@settings(max_examples=100, deadline=None)
+@given(frame_id=st.one_of(st.sampled_from([0x111, 0x121, 0x221]), st.integers(0, 0x1FFFFFFF)),
+       extended=st.booleans(), data=st.binary(max_size=8))
+def test_garbage_frames_never_move_or_crash_the_rover(frame_id, extended, data):
+    rover = Rover(FlatTerrain())
+    counts = Counter()
+    endpoint = RoverCanEndpoint(DB, rover, count=lambda n: counts.update([n]))
+    if frame_id > 0x7FF:
+        extended = True
+    if frame_id in (0x111, 0x121) and not extended and len(data) == DB.get_message_by_frame_id(frame_id).length:
+        message = DB.get_message_by_frame_id(frame_id)
+        assume(not FrameProtection(message, "Counter", "Checksum").verify(data, message.decode(data)))
+    endpoint.receive(can.Message(arbitration_id=frame_id, is_extended_id=extended, data=data), 0)
+    endpoint.step(0)
+    endpoint.step(100 * MS)
+    assert sum(counts.values()) == 1 and counts["commands"] == 0
+    assert rover.state.speed == 0.0
