@@ -175,11 +175,15 @@ def echo_main(seconds: float, transport: str, channel: str) -> None:
     """Answer every ping frame with a pong carrying the same payload."""
     bus = open_bus(transport, channel, port=UDP_MULTICAST_PORT)
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        frame = bus.recv(0.1)
-        if frame is not None and frame.arbitration_id == PING_ID:
-            bus.send(can.Message(arbitration_id=PONG_ID, data=frame.data, is_extended_id=False))
-    bus.shutdown()
+    try:
+        while time.monotonic() < end:
+            frame = bus.recv(0.1)
+            if frame is not None and frame.arbitration_id == PING_ID:
+                bus.send(can.Message(arbitration_id=PONG_ID, data=frame.data, is_extended_id=False))
+    except KeyboardInterrupt:  # stopped by the orchestrator once the pings are done
+        pass
+    finally:
+        bus.shutdown()
 
 
 def ping_main(out: Path, count: int, transport: str, channel: str) -> None:
