@@ -41,7 +41,7 @@ class SpeciesLook:
 
 SPECIES: dict[str, SpeciesLook] = {
     "sugar_beet": SpeciesLook((0.012, 0.14), (2, 12), 3, (0.055, 0.16, 0.045, 0.48), True),
-    "carrot": SpeciesLook((0.012, 0.07), (2, 7), 2, (0.05, 0.15, 0.04, 0.44), True),
+    "carrot": SpeciesLook((0.012, 0.07), (2, 7), 2, (0.04, 0.15, 0.04, 0.44), True),
     "capsella": SpeciesLook((0.008, 0.06), (4, 14), 2, (0.06, 0.16, 0.05, 0.5), False),
     "galium": SpeciesLook((0.004, 0.018), (2, 5), 1, (0.06, 0.15, 0.05, 0.46), False),
     "grass": SpeciesLook((0.02, 0.14), (1, 5), 1, (0.07, 0.15, 0.05, 0.42), False),
