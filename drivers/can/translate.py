@@ -98,29 +98,8 @@ class FrameDecoder:
         if message.name in self.own:
             self.count("own_frames")
             return []
-        data = bytes(data)
-        if len(data) != message.length:
-            self.count("bad_length")
-            return []
-        try:
-            values = message.decode(data, decode_choices=False)
-        except Exception:  # cantools raises DecodeError and struct/bit errors on garbage
-            self.count("decode_error")
-            return []
-        protection = self.mapping.protections.get(message.name)
-        if protection is not None:
-            if not protection.verify(data, values):
-                self.count("bad_checksum")
-                return []
-            state = self.counters.check(message.name, int(values[protection.counter_signal]),
-                                        protection.counter_modulo)
-            if state == "repeat":
-                self.count("counter_repeat")
-                return []
-            if state == "jump":
-                self.count("counter_jump")
-        if not in_range(message, values):
-            self.count("out_of_range")
+        values = self._accept(message, bytes(data))
+        if values is None:
             return []
         self.count("frames_decoded")
         self.latest[message.name] = values
@@ -136,6 +115,33 @@ class FrameDecoder:
             else:
                 out.append((spec.port, built))
         return out
+
+    def _accept(self, message: Message, data: bytes) -> dict[str, float] | None:
+        """Signal values of a payload that passes length, decoding, protection and range checks."""
+        if len(data) != message.length:
+            self.count("bad_length")
+            return None
+        try:
+            values = message.decode(data, decode_choices=False)
+        except Exception:  # cantools raises DecodeError and struct/bit errors on garbage
+            self.count("decode_error")
+            return None
+        protection = self.mapping.protections.get(message.name)
+        if protection is not None:
+            if not protection.verify(data, values):
+                self.count("bad_checksum")
+                return None
+            state = self.counters.check(message.name, int(values[protection.counter_signal]),
+                                        protection.counter_modulo)
+            if state == "repeat":
+                self.count("counter_repeat")
+                return None
+            if state == "jump":
+                self.count("counter_jump")
+        if not in_range(message, values):
+            self.count("out_of_range")
+            return None
+        return values
 
     def _value(self, src: Source) -> float | None:
         if src.ref is None:
