@@ -160,6 +160,8 @@ def test_vegetation_has_high_ndvi_and_soil_low() -> None:
     assert img.nir[veg].mean() > 1.5 * img.nir[soil].mean()
     assert img.rgb[..., 0][veg].mean() < img.rgb[..., 0][soil].mean()
     assert img.rgb[..., 1][veg].mean() > img.rgb[..., 0][veg].mean()  # leaves are green in RGB
+    r, g, b = (img.rgb[..., c][soil].mean() for c in range(3))
+    assert r > g > b  # brownish soil
 
 
 def test_same_inputs_same_bytes_other_seeds_other_bytes() -> None:
