@@ -229,30 +229,34 @@ def _load_yaml(path: Path) -> dict:
     return data
 
 
-def _output(c: _Checker, port: str, raw: Any, ports: dict[str, str] | None) -> OutputSpec:
-    where = f"outputs.{port}"
-    keys = {"type", "trigger", "frame_id", "set", "fields", "dead_reckoning", "status"}
-    spec = c.table(raw, where, keys, {"type", "trigger"})
-    typename = c.port_type(port, spec["type"], ports, where)
-    trigger = c.dbc_message(spec["trigger"], f"{where}.trigger").name
+def _diagonal(c: _Checker, ftype: FieldType, value: dict, where: str) -> list[float]:
+    """A square fixed-size array (a covariance) from its diagonal."""
+    if not ftype.array or not ftype.length or round(math.sqrt(ftype.length)) ** 2 != ftype.length:
+        raise c.fail(where, "'diagonal' needs a square fixed-size array field")
+    n = round(math.sqrt(ftype.length))
+    diag = value["diagonal"]
+    if not isinstance(diag, list) or len(diag) != n:
+        raise c.fail(f"{where}.diagonal", f"needs {n} numbers, got {diag!r}")
+    return [c.number(diag[i // n], where) if i % (n + 1) == 0 else 0.0 for i in range(ftype.length)]
+
+
+def _constants(c: _Checker, typename: str, raw: Any, where: str) -> dict[str, Any]:
     constants = {}
-    for path, value in c.table(spec.get("set", {}), f"{where}.set", set(spec.get("set", {}) or {})).items():
-        ftype = c.field(typename, path, f"{where}.set.{path}")
+    for path, value in c.table(raw, where, set(raw or {})).items():
+        ftype = c.field(typename, path, f"{where}.{path}")
         if isinstance(value, dict) and set(value) == {"diagonal"}:
-            if not ftype.array or not ftype.length or round(math.sqrt(ftype.length)) ** 2 != ftype.length:
-                raise c.fail(f"{where}.set.{path}", "'diagonal' needs a square fixed-size array field")
-            n = round(math.sqrt(ftype.length))
-            diag = value["diagonal"]
-            if not isinstance(diag, list) or len(diag) != n:
-                raise c.fail(f"{where}.set.{path}.diagonal", f"needs {n} numbers, got {diag!r}")
-            value = [c.number(diag[i // n], where) if i % (n + 1) == 0 else 0.0 for i in range(ftype.length)]
+            value = _diagonal(c, ftype, value, f"{where}.{path}")
         try:
             constants[path] = coerce(ftype, value)
         except (TypeError, ValueError) as exc:
-            raise c.fail(f"{where}.set.{path}", f"cannot hold {value!r}: {exc}") from None
+            raise c.fail(f"{where}.{path}", f"cannot hold {value!r}: {exc}") from None
+    return constants
+
+
+def _fields(c: _Checker, typename: str, raw: Any, where: str) -> dict[str, tuple[FieldType, Any]]:
     fields: dict[str, tuple[FieldType, Source | tuple[Source, ...]]] = {}
-    for path, value in c.table(spec.get("fields", {}), f"{where}.fields", set(spec.get("fields", {}) or {})).items():
-        fwhere = f"{where}.fields.{path}"
+    for path, value in c.table(raw, where, set(raw or {})).items():
+        fwhere = f"{where}.{path}"
         ftype = c.field(typename, path, fwhere)
         if ftype.base in ("string", "wstring"):
             raise c.fail(fwhere, "signals fill numeric fields; put strings under 'set'")
@@ -264,6 +268,17 @@ def _output(c: _Checker, port: str, raw: Any, ports: dict[str, str] | None) -> O
             fields[path] = (ftype, tuple(c.source(v, f"{fwhere}[{i}]") for i, v in enumerate(value)))
         else:
             fields[path] = (ftype, c.source(value, fwhere))
+    return fields
+
+
+def _output(c: _Checker, port: str, raw: Any, ports: dict[str, str] | None) -> OutputSpec:
+    where = f"outputs.{port}"
+    keys = {"type", "trigger", "frame_id", "set", "fields", "dead_reckoning", "status"}
+    spec = c.table(raw, where, keys, {"type", "trigger"})
+    typename = c.port_type(port, spec["type"], ports, where)
+    trigger = c.dbc_message(spec["trigger"], f"{where}.trigger").name
+    constants = _constants(c, typename, spec.get("set", {}), f"{where}.set")
+    fields = _fields(c, typename, spec.get("fields", {}), f"{where}.fields")
     dead = None
     if "dead_reckoning" in spec:
         dr = c.table(spec["dead_reckoning"], f"{where}.dead_reckoning", {"distance", "heading"},
