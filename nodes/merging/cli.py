@@ -28,6 +28,7 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--baselines", default="icp,cpd,fpfh_ransac,rgb_grid",
                    help="comma-separated baselines to run beside the pipeline ('' for none)")
     p.add_argument("--out", type=Path, help="also write the JSON result to this file")
+    p.add_argument("--log", type=Path, help="write every trial's record to this file (JSON lines)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
 
 
@@ -44,8 +45,17 @@ def run_eval(args: argparse.Namespace) -> int:
         print(f"error: unknown baselines {unknown} (known: {sorted(BASELINES)}) or trials/scenes < 1",
               file=sys.stderr)
         return 2
+    log_file = args.log.open("w") if args.log else None
+
+    def log(record: dict) -> None:
+        log_file.write(json.dumps(record) + "\n")
+        log_file.flush()
+
     result = run_trials(args.crop, args.trials, args.seed, args.scenes, methods,
-                        progress=lambda jobs: progress(jobs, total=len(jobs), desc="registration"))
+                        progress=lambda jobs: progress(jobs, total=len(jobs), desc="registration"),
+                        log=log if log_file else None)
+    if log_file:
+        log_file.close()
     if args.out:
         args.out.write_text(json.dumps(result, indent=1, sort_keys=True))
     if args.json:

@@ -33,6 +33,11 @@ def cpd_affine(fixed: np.ndarray, moving: np.ndarray, init: np.ndarray | None = 
     if len(fixed) < 3 or len(moving) < 3:
         raise ValueError(f"CPD needs at least 3 points per cloud, got {len(fixed)} fixed, {len(moving)} moving")
     matrix = np.eye(4) if init is None else np.asarray(init, dtype=np.float64).copy()
+    # work about the fixed centroid: float32 distances of map coordinates (tens of metres) lose mm
+    shift = np.eye(4)
+    shift[:3, 3] = fixed.mean(axis=0)
+    fixed, moving = fixed - shift[:3, 3], moving - shift[:3, 3]
+    matrix = np.linalg.inv(shift) @ matrix @ shift
     x = torch.from_numpy(fixed).float()
     n, m, d = len(fixed), len(moving), 3
     ty = torch.from_numpy(apply(matrix, moving)).float()
@@ -48,13 +53,16 @@ def cpd_affine(fixed: np.ndarray, moving: np.ndarray, init: np.ndarray | None = 
         p1 = p.sum(dim=1)
         np_ = float(p1.sum())
         keep = p1 > 1e-9
-        virtual = (p @ x)[keep] / p1[keep, None]
+        px = p @ x  # (M, 3)
+        virtual = px[keep] / p1[keep, None]
         matrix = fit(moving[keep.numpy()], virtual.double().numpy(), p1[keep].double().numpy())
         ty = torch.from_numpy(apply(matrix, moving)).float()
-        new_sigma2 = float((p * torch.cdist(ty, x).pow_(2)).sum()) / (np_ * d)
-        new_sigma2 = max(new_sigma2, 1e-8)
+        # sum P |x - T(y)|^2 = sum_n P^T1_n |x_n|^2 - 2 sum_m T(y_m).(P x)_m + sum_m P1_m |T(y_m)|^2
+        pt1, px, tyd, xd = p.sum(dim=0).double(), px.double(), ty.double(), x.double()
+        total = (pt1 * (xd * xd).sum(1)).sum() - 2 * (tyd * px).sum() + (p1.double() * (tyd * tyd).sum(1)).sum()
+        new_sigma2 = max(float(total) / (np_ * d), 1e-8)
         if abs(sigma2 - new_sigma2) < tol * sigma2:
             sigma2 = new_sigma2
             break
         sigma2 = new_sigma2
-    return CpdResult(matrix, sigma2, iterations)
+    return CpdResult(shift @ matrix @ np.linalg.inv(shift), sigma2, iterations)

@@ -80,13 +80,17 @@ def perturbed(scene: Scene, dt: float, dyaw: float, scale: float, rng: np.random
     return ugv, ugv_to_uav(scene.uav, ugv)
 
 
+def _errors(matrix: np.ndarray, truth: np.ndarray, centre: np.ndarray) -> dict[str, float] | None:
+    try:
+        return registration_errors(matrix, truth, centre)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+
+
 def correct(matrix: np.ndarray, truth: np.ndarray, centre: np.ndarray) -> bool:
     """The thesis criterion on all three errors."""
-    try:
-        errors = registration_errors(matrix, truth, centre)
-    except (ValueError, np.linalg.LinAlgError):
-        return False
-    return all(errors[k] <= v for k, v in LIMITS.items())
+    errors = _errors(matrix, truth, centre)
+    return errors is not None and all(errors[k] <= v for k, v in LIMITS.items())
 
 
 def run_method(name: str, uav, ugv, params: MergeParams) -> tuple[np.ndarray | None, bool, float, float]:
@@ -104,25 +108,31 @@ def run_method(name: str, uav, ugv, params: MergeParams) -> tuple[np.ndarray | N
 
 
 def run_trials(crop: str, trials: int, seed: int, scenes: int, methods: Iterable[str],
-               params: MergeParams | None = None, progress: Callable = iter) -> dict:
-    """Every condition of the grid ``trials`` times for our pipeline and each baseline in ``methods``."""
+               params: MergeParams | None = None, progress: Callable = iter,
+               log: Callable[[dict], None] | None = None) -> dict:
+    """Every condition of the grid ``trials`` times for our pipeline and each baseline in ``methods``;
+    ``log`` receives every trial's record."""
     params = params or MergeParams()
     config, look = field_config(crop, seed)
     rendered = [make_scene(config, i) for i in range(scenes)]
     names = ["agricolmap", *methods]
     records: dict[str, list[dict]] = {n: [] for n in names}
     conditions = list(itertools.product(DT_M, DYAW_RAD, SCALE_ERR))
-    jobs = [(c, k) for c in conditions for k in range(trials)]
-    for (dt, dyaw, scale), k in progress(jobs):
+    jobs = [(c, k, (i + k) % scenes) for i, c in enumerate(conditions) for k in range(trials)]
+    for (dt, dyaw, scale), k, scene_index in progress(jobs):
         rng = np.random.default_rng([seed, int(dt * 100), int(dyaw * 1000), int(scale * 100), k])
-        scene = rendered[k % scenes]
+        scene = rendered[scene_index]
         ugv, truth = perturbed(scene, dt, dyaw, scale, rng)
         centre = ugv.xyz.mean(axis=0)
         for name in names:
             matrix, accepted, wall, cpu = run_method(name, scene.uav, ugv, params)
             ok = matrix is not None and accepted and correct(matrix, truth, centre)
-            records[name].append({"dt_m": dt, "dyaw_rad": dyaw, "scale_err": scale, "ok": ok,
-                                  "refused": not accepted, "wall_s": wall, "cpu_s": cpu})
+            record = {"method": name, "dt_m": dt, "dyaw_rad": dyaw, "scale_err": scale, "ok": ok,
+                      "refused": not accepted, "wall_s": wall, "cpu_s": cpu, "scene": scene_index,
+                      "errors": None if matrix is None else _errors(matrix, truth, centre)}
+            records[name].append(record)
+            if log is not None:
+                log(record)
     out = summarize(records["agricolmap"])
     out.update(crop=crop, look=look, seed=seed, scenes=scenes, trials_per_condition=trials,
                baselines={n: summarize(records[n]) for n in methods})

@@ -23,7 +23,6 @@ class DescriptorLevel:
     visual: np.ndarray  # (H, W, Dv) unit descriptors
     geometric: np.ndarray  # (H, W, Dg) unit descriptors
     valid: np.ndarray  # (H, W) bool
-    heights: np.ndarray  # (H, W) mean height per cell
 
     def centres(self) -> np.ndarray:
         h, w = self.valid.shape
@@ -88,45 +87,54 @@ def patchmatch(src: DescriptorLevel, dst: DescriptorLevel, flow: np.ndarray, rad
     return flow, cost
 
 
-def exhaustive_flow(src: DescriptorLevel, dst: DescriptorLevel, max_offset: float, alpha: float = 1.0,
-                    beta: float = 0.5, block: int = 256) -> tuple[np.ndarray, np.ndarray]:
-    """Per source cell, the flow to the cheapest destination cell within [-max_offset, max_offset]^2.
+def exhaustive_flow(src: DescriptorLevel, dst: DescriptorLevel, alpha: float = 1.0, beta: float = 0.5,
+                    stride: int = 1, block: int = 512) -> tuple[np.ndarray, np.ndarray]:
+    """Per source cell, the flow to its cheapest destination cell; with ``stride`` > 1 only every
+    stride-th row and column of both grids takes part (a cheap coarse look).
 
-    Brute force over every destination cell with |a - b|^2 = |a|^2 + |b|^2 - 2 a.b as matrix products.
+    Brute force over every valid destination cell (the caller bounds the destination map), with
+    |a - b|^2 = |a|^2 + |b|^2 - 2 a.b as matrix products.
     """
-    centres = src.centres().reshape(-1, 2)
-    d_centres = dst.centres()[dst.valid]
-    dv, dg = dst.visual[dst.valid], dst.geometric[dst.valid]
+    sub = (slice(None, None, stride), slice(None, None, stride))
+    shape = src.valid[sub].shape
+    centres = src.centres()[sub].reshape(-1, 2)
+    d_valid = dst.valid[sub]
+    d_centres = dst.centres()[sub][d_valid]
+    dv, dg = dst.visual[sub][d_valid], dst.geometric[sub][d_valid]
     dv2, dg2 = (dv * dv).sum(axis=1), (dg * dg).sum(axis=1)
-    sv, sg = src.visual.reshape(len(centres), -1), src.geometric.reshape(len(centres), -1)
+    sv, sg = src.visual[sub].reshape(len(centres), -1), src.geometric[sub].reshape(len(centres), -1)
     flow = np.zeros((len(centres), 2))
-    cost = np.full(len(centres), BAD_COST)
+    cost = np.full(len(centres), BAD_COST, dtype=np.float32)
     if len(d_centres) == 0:
-        return flow.reshape(*src.valid.shape, 2), cost.reshape(src.valid.shape)
+        return flow.reshape(*shape, 2), cost.reshape(shape)
     for start in range(0, len(centres), block):
         rows = slice(start, start + block)
-        c = alpha * np.sqrt(np.maximum((sv[rows] * sv[rows]).sum(1)[:, None] + dv2 - 2 * sv[rows] @ dv.T, 0))
-        c += beta * np.sqrt(np.maximum((sg[rows] * sg[rows]).sum(1)[:, None] + dg2 - 2 * sg[rows] @ dg.T, 0))
-        far = np.abs(d_centres[None, :, 0] - centres[rows, 0, None]) > max_offset
-        far |= np.abs(d_centres[None, :, 1] - centres[rows, 1, None]) > max_offset
-        c[far] = BAD_COST
+        c = np.sqrt(np.maximum((sv[rows] * sv[rows]).sum(1)[:, None] + dv2 - 2 * sv[rows] @ dv.T, 0))
+        c *= alpha
+        if beta:
+            c += beta * np.sqrt(np.maximum((sg[rows] * sg[rows]).sum(1)[:, None] + dg2 - 2 * sg[rows] @ dg.T, 0))
         best = np.argmin(c, axis=1)
         flow[rows] = d_centres[best] - centres[rows]
         cost[rows] = c[np.arange(len(best)), best]
-    cost[~src.valid.ravel()] = BAD_COST
-    return flow.reshape(*src.valid.shape, 2), cost.reshape(src.valid.shape)
+    cost[~src.valid[sub].ravel()] = BAD_COST
+    return flow.reshape(*shape, 2), cost.reshape(shape)
 
 
-def cpm_flow(src: list[DescriptorLevel], dst: list[DescriptorLevel], max_offset: float,
+def cpm_flow(src: list[DescriptorLevel], dst: list[DescriptorLevel], search: float | None,
              rng: np.random.Generator, alpha: float = 1.0, beta: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """Coarse-to-fine flow from pyramids ``src`` and ``dst`` (finest first); returns finest (flow, cost).
 
-    At the top level every cell first takes its best match among all destination cells within
-    [-max_offset, max_offset]^2 (exhaustive, so no basin is missed), then PatchMatch propagation
-    lets coherent neighbours replace outliers; each finer level starts from its parent cell's flow.
+    ``search=None``: at the top level every cell first takes its best match in the whole destination
+    map (exhaustive, so no basin is missed); a radius: the top level starts from zero flow and
+    searches randomly within it. PatchMatch propagation then lets coherent neighbours replace
+    outliers; each finer level starts from its parent cell's flow.
     """
-    flow, _ = exhaustive_flow(src[-1], dst[-1], max_offset, alpha, beta)
-    flow, cost = patchmatch(src[-1], dst[-1], flow, src[-1].cell, rng, iterations=4, alpha=alpha, beta=beta)
+    if search is None:
+        flow, _ = exhaustive_flow(src[-1], dst[-1], alpha, beta)
+        radius = src[-1].cell
+    else:
+        flow, radius = np.zeros((*src[-1].valid.shape, 2)), search
+    flow, cost = patchmatch(src[-1], dst[-1], flow, radius, rng, iterations=4, alpha=alpha, beta=beta)
     for level in range(len(src) - 2, -1, -1):
         fine = src[level]
         h, w = fine.valid.shape

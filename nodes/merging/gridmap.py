@@ -49,6 +49,41 @@ class GridMap:
         out[ok] = self.sums[name][ok] / self.weight[ok]
         return out
 
+    def nearest_at(self, xy: np.ndarray) -> np.ndarray:
+        """Index of the 3D point nearest each (x, y) position (via its cell), -1 off the grid or empty."""
+        h, w = self.shape
+        j = np.rint((xy[:, 0] - self.x0) / self.cell).astype(np.int64)
+        i = np.rint((xy[:, 1] - self.y0) / self.cell).astype(np.int64)
+        inside = (i >= 0) & (j >= 0) & (i < h) & (j < w)
+        out = np.full(len(xy), -1, dtype=np.int64)
+        out[inside] = self.nearest[i[inside], j[inside]]
+        return out
+
+    def warped(self, linear: np.ndarray, centre: np.ndarray) -> GridMap:
+        """This grid under the planar map x -> linear (x - centre) + centre, resampled bilinearly.
+
+        Weighted sums and weights are resampled as densities (divided by |det linear|), so channel
+        averages are unchanged; a warped grid keeps no nearest points (all -1).
+        """
+        h, w = self.shape
+        corners = np.array([[self.x0, self.y0], [self.x0 + (w - 1) * self.cell, self.y0],
+                            [self.x0, self.y0 + (h - 1) * self.cell],
+                            [self.x0 + (w - 1) * self.cell, self.y0 + (h - 1) * self.cell]])
+        moved = (corners - centre) @ np.asarray(linear).T + centre
+        lo, hi = moved.min(axis=0), moved.max(axis=0)
+        shape = (int(np.ceil((hi[1] - lo[1]) / self.cell)) + 1, int(np.ceil((hi[0] - lo[0]) / self.cell)) + 1)
+        inv = np.linalg.inv(linear)[::-1, ::-1]  # in (row = y, col = x) order
+        ctr, o_new, o_old = np.asarray(centre)[::-1], lo[::-1], np.array([self.y0, self.x0])
+        offset = (inv @ (o_new - ctr) + ctr - o_old) / self.cell
+        det = abs(float(np.linalg.det(linear)))
+
+        def warp(a: np.ndarray) -> np.ndarray:
+            return ndimage.affine_transform(a, inv, offset, output_shape=shape, order=1, cval=0.0) / det
+
+        return GridMap(float(lo[0]), float(lo[1]), self.cell, warp(self.weight),
+                       {k: warp(v) for k, v in self.sums.items()}, np.full(shape, -1, dtype=np.int64),
+                       self.min_weight / det)
+
     def centres(self) -> tuple[np.ndarray, np.ndarray]:
         """Cell centre coordinates (X, Y), each (H, W)."""
         h, w = self.shape
@@ -75,9 +110,10 @@ def build_grid(points: np.ndarray, values: dict[str, np.ndarray], cell: float = 
     """Grid map over ``rect`` = (xmin, ymin, xmax, ymax) (default: the points' bounding rectangle).
 
     Each cell holds sum_p G(c - p) v_p and sum_p G(c - p) with G a Gaussian of std ``sigma``; the
-    Gaussian is applied as a bilinear splat followed by a separable Gaussian filter, exact for
-    points on cell centres. ``nearest`` is the point closest to the cell centre (via the nearest
-    occupied cell), -1 farther than 3 sigma.
+    Gaussian (truncated at 3 sigma) is applied by binning each point into its cell and a
+    separable Gaussian filter, exact for points on cell centres (within s/2 otherwise).
+    ``nearest`` is the point closest to the cell centre (via the nearest occupied cell), -1
+    farther than 3 sigma.
     """
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] < 2 or len(points) == 0:
@@ -93,18 +129,12 @@ def build_grid(points: np.ndarray, values: dict[str, np.ndarray], cell: float = 
     v = (points[:, 1] - ymin) / cell
     inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
     u, v, idx = u[inside], v[inside], np.flatnonzero(inside)
-    j0 = np.minimum(np.floor(u).astype(np.int64), max(w - 2, 0))
-    i0 = np.minimum(np.floor(v).astype(np.int64), max(h - 2, 0))
-    fu, fv = u - j0, v - i0
-    corners = [(0, 0, (1 - fu) * (1 - fv)), (0, 1, fu * (1 - fv)), (1, 0, (1 - fu) * fv), (1, 1, fu * fv)]
+    cells = np.clip(np.rint(v).astype(np.int64), 0, h - 1) * w + np.clip(np.rint(u).astype(np.int64), 0, w - 1)
     sig = sigma / cell
 
     def splat(val: np.ndarray | None) -> np.ndarray:
-        acc = np.zeros(h * w)
-        for di, dj, wt in corners:
-            ii, jj = np.minimum(i0 + di, h - 1), np.minimum(j0 + dj, w - 1)
-            acc += np.bincount(ii * w + jj, weights=wt if val is None else wt * val, minlength=h * w)
-        return ndimage.gaussian_filter(acc.reshape(h, w), sig, mode="constant")
+        acc = np.bincount(cells, weights=val, minlength=h * w).astype(np.float64).reshape(h, w)
+        return ndimage.gaussian_filter(acc, sig, mode="constant", truncate=3.0)
 
     weight = splat(None)
     sums = {}
@@ -115,7 +145,7 @@ def build_grid(points: np.ndarray, values: dict[str, np.ndarray], cell: float = 
         if not np.isfinite(val).all():
             raise ValueError(f"channel {name!r} contains NaN or infinite values")
         sums[name] = splat(val[idx])
-    peak = ndimage.gaussian_filter(_delta(sig), sig, mode="constant").max()
+    peak = ndimage.gaussian_filter(_delta(sig), sig, mode="constant", truncate=3.0).max()
     nearest = _nearest_point(u, v, idx, h, w, max_cells=3 * sig)
     return GridMap(xmin, ymin, cell, weight, sums, nearest, peak * np.exp(-2.0))
 
@@ -132,12 +162,14 @@ def _nearest_point(u: np.ndarray, v: np.ndarray, idx: np.ndarray, h: int, w: int
     ci = np.clip(np.rint(v).astype(np.int64), 0, h - 1)
     cj = np.clip(np.rint(u).astype(np.int64), 0, w - 1)
     flat = ci * w + cj
-    dist = (v - ci) ** 2 + (u - cj) ** 2
-    order = np.lexsort((dist, flat))
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = flat[order][1:] != flat[order][:-1]
+    # per cell the minimum of (squared distance, point) packed in one integer: one unbuffered min
+    dist = ((v - ci) ** 2 + (u - cj) ** 2) * 2**30  # < 0.5 cells^2 -> < 2^29
+    code = (dist.astype(np.int64) << 32) | np.arange(len(idx), dtype=np.int64)
+    best = np.full(h * w, np.iinfo(np.int64).max, dtype=np.int64)
+    np.minimum.at(best, flat, code)
     own = np.full(h * w, -1, dtype=np.int64)
-    own[flat[order][first]] = idx[order][first]
+    hit = best != np.iinfo(np.int64).max
+    own[hit] = idx[best[hit] & 0xFFFFFFFF]
     own = own.reshape(h, w)
     empty = own < 0
     if not empty.any():

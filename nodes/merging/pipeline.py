@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from nodes.merging.affine import apply, fit_affine, polar_2d
 from nodes.merging.cpd import cpd_affine
 from nodes.merging.descriptors import daisy, fpfh_height
-from nodes.merging.flow import BAD_COST, DescriptorLevel, cpm_flow
+from nodes.merging.flow import BAD_COST, DescriptorLevel, cpm_flow, exhaustive_flow
 from nodes.merging.gridmap import GridMap, build_grid, exg
 from nodes.merging.voting import vote_flow
 
@@ -34,15 +34,19 @@ class MergeParams:
     sigma_m: float = 0.04  # Gaussian weighting of the grid map
     finest_level: int = 2  # matching starts at cell_m * 2**finest_level
     levels: int = 2  # pyramid levels used by the flow
-    max_offset_m: float = 5.5  # largest initial translation error searched
+    max_offset_m: float = 5.5  # largest initial translation error searched (bounds the UAV map crop)
+    rewarp_offset_m: float = 0.4  # search radius of the second flow pass (cloud re-warped by the first fit)
+    hypothesis_yaws: tuple[float, ...] = (-0.12, 0.0, 0.12)  # pre-warp headings [rad]
+    hypothesis_scales: tuple[float, ...] = (0.8, 1.25)  # pre-warp one-axis scales (x or y)
     alpha: float = 1.0  # weight of the visual cost
     beta: float = 0.5  # weight of the geometric cost
     vote_step_m: float = 0.25  # t_f
     inlier_m: float = 0.15  # a match agrees with the affine fit within this distance
     exg_vegetation: float = 0.1  # ExG above this is vegetation (CPD input)
-    cpd_points: int = 1500
+    cpd_points: int = 1000
     min_points: int = 500
     min_inliers: int = 40
+    min_inlier_fraction: float = 0.2  # of the second pass' matches agreeing with the result
     max_residual_m: float = 0.08
     modality: str = "exg_height"  # or "rgb": DAISY on the RGB grid, no geometric term
     seed: int = 0
@@ -113,21 +117,27 @@ def descriptor_pyramid(grid: GridMap, params: MergeParams) -> list[DescriptorLev
             grids.append(grid)
         grid = grid.pooled()
     top = grids[-1]
-    if params.modality == "rgb":
-        top_geometric = np.zeros((*top.shape, 1), dtype=np.float32)
-    else:
-        top_geometric = fpfh_height(top.channel("z"), top.valid, top.cell)
+    top_geometric = _describe(top, params, top_level=True).geometric
     out = []
     for k, g in enumerate(grids):
-        if params.modality == "rgb":
-            visual = np.concatenate([daisy(g.channel(c)) for c in ("r", "g", "b")], axis=-1) / np.sqrt(3.0)
-        else:
-            visual = daisy(g.channel("exg"))
         up = 2 ** (len(grids) - 1 - k)
         pi = np.minimum(np.arange(g.shape[0]) // up, top.shape[0] - 1)
         pj = np.minimum(np.arange(g.shape[1]) // up, top.shape[1] - 1)
-        out.append(DescriptorLevel(g.x0, g.y0, g.cell, visual, top_geometric[pi][:, pj], g.valid, g.channel("z")))
+        out.append(_describe(g, params, top_geometric[pi][:, pj]))
     return out
+
+
+def _describe(grid: GridMap, params: MergeParams, geometric: np.ndarray | None = None,
+              top_level: bool = False) -> DescriptorLevel:
+    """DAISY on ExG (or on r, g, b) and the given FPFH, or the grid's own FPFH when ``top_level``."""
+    if params.modality == "rgb":
+        visual = np.concatenate([daisy(grid.channel(c)) for c in ("r", "g", "b")], axis=-1) / np.sqrt(3.0)
+        geometric = np.zeros((*grid.shape, 1), dtype=np.float32)
+    else:
+        visual = daisy(grid.channel("exg"))
+        if top_level:
+            geometric = fpfh_height(grid.channel("z"), grid.valid, grid.cell)
+    return DescriptorLevel(grid.x0, grid.y0, grid.cell, visual, geometric, grid.valid)
 
 
 def grid_map(xyz: np.ndarray, rgb: np.ndarray, params: MergeParams) -> GridMap:
@@ -162,39 +172,90 @@ def register_clouds(uav_xyz: np.ndarray, uav_rgb: np.ndarray | None, ugv_xyz: np
     init = np.eye(4) if init is None else np.asarray(init, dtype=np.float64)
     ugv0 = apply(init, ugv_xyz)
     uav_xyz, uav_rgb = crop_near(uav_xyz, uav_rgb, ugv0, params)
-    uav_grid, ugv_grid = grid_map(uav_xyz, uav_rgb, params), grid_map(ugv0, ugv_rgb, params)
-    timings["grid"] = time.perf_counter() - t0
-    src, dst = descriptor_pyramid(ugv_grid, params), descriptor_pyramid(uav_grid, params)
-    timings["descriptors"] = time.perf_counter() - t0 - sum(timings.values())
-    flow, cost = cpm_flow(src, dst, params.max_offset_m, rng, alpha=params.alpha, beta=params.beta)
-    timings["flow"] = time.perf_counter() - t0 - sum(timings.values())
-    matches = _matches(src[0], dst[0], flow, cost)
-    if len(matches[0]) < params.min_inliers:
-        raise RegistrationError(f"no overlap: only {len(matches[0])} cells found a match in the UAV map")
-    fit = _robust_fit(*matches, params)
-    timings["voting_fit"] = time.perf_counter() - t0 - sum(timings.values())
+    uav_grid = grid_map(uav_xyz, uav_rgb, params)
+    dst = descriptor_pyramid(uav_grid, params)
+    timings["uav_map"] = time.perf_counter() - t0
+    prewarp = _best_hypothesis(grid_map(ugv0, ugv_rgb, params), dst[-1], params)
+    timings["hypotheses"] = time.perf_counter() - t0 - sum(timings.values())
+    fit, _ = _flow_fit(ugv0, ugv_rgb, prewarp, uav_grid, uav_xyz, dst, None, params, rng)
+    fit, (src_pts, dst_pts) = _flow_fit(ugv0, ugv_rgb, fit, uav_grid, uav_xyz, dst, params.rewarp_offset_m,
+                                        params, rng)
+    timings["flow_voting_fit"] = time.perf_counter() - t0 - sum(timings.values())
     refined = _refine(uav_xyz, uav_rgb, ugv0, ugv_rgb, fit, params, rng)
     timings["cpd"] = time.perf_counter() - t0 - sum(timings.values())
-    src_pts, dst_pts = matches
-    inliers = int((np.linalg.norm(apply(refined, src_pts) - dst_pts, axis=1) < params.inlier_m).sum())
+    agree = np.linalg.norm(apply(refined, src_pts) - dst_pts, axis=1) < params.inlier_m
     residual = _residual(uav_xyz, uav_rgb, ugv0, ugv_rgb, refined, params, rng)
     timings["total"] = time.perf_counter() - t0
-    matrix = refined @ init
-    status, ok = _verdict(refined, inliers, residual, params)
-    return Registration(matrix, ok, status, inliers, residual, timings)
+    status, ok = _verdict(refined, int(agree.sum()), float(agree.mean()), residual, params)
+    return Registration(refined @ init, ok, status, int(agree.sum()), residual, timings)
 
 
-def _matches(src: DescriptorLevel, dst: DescriptorLevel, flow: np.ndarray,
-             cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """3D correspondences (source cell, flowed target cell) with their mean heights."""
+def hypotheses(params: MergeParams) -> list[np.ndarray]:
+    """Planar pre-warps tried before the flow: headings x one-axis scales (the directional scale error)."""
+    out = []
+    for yaw in params.hypothesis_yaws:
+        c, s = np.cos(yaw), np.sin(yaw)
+        rot = np.array([[c, -s], [s, c]])
+        out.append(rot)
+        for k in params.hypothesis_scales:
+            out += [rot @ np.diag([k, 1.0]), rot @ np.diag([1.0, k])]
+    return out
+
+
+def _best_hypothesis(ugv_grid: GridMap, dst_top: DescriptorLevel, params: MergeParams) -> np.ndarray:
+    """The pre-warp (4x4, about the UGV grid centre) whose top-level flow has the largest coherent vote.
+
+    Each hypothesis warps the coarsest UGV grid, describes it (DAISY only: a cheap coarse look)
+    and matches every other cell exhaustively against every other UAV cell; flow voting counts how
+    many cells agree on one displacement.
+    """
+    top = ugv_grid
+    for _ in range(params.finest_level + params.levels - 1):
+        top = top.pooled()
+    h, w = top.shape
+    centre = np.array([top.x0 + 0.5 * (w - 1) * top.cell, top.y0 + 0.5 * (h - 1) * top.cell])
+    best, best_votes = np.eye(2), -1
+    for linear in hypotheses(params):
+        warped = top.warped(linear, centre)
+        level = _describe(warped, params, np.zeros((*warped.shape, 1), dtype=np.float32))
+        flow, cost = exhaustive_flow(level, dst_top, params.alpha, 0.0, stride=2)
+        ok = cost < BAD_COST
+        votes = int(vote_flow(flow[ok], params.vote_step_m).sum()) if ok.any() else 0
+        if votes > best_votes:
+            best, best_votes = linear, votes
+    out = np.eye(4)
+    out[:2, :2] = best
+    out[:2, 3] = centre - best @ centre
+    return out
+
+
+def _flow_fit(ugv0: np.ndarray, ugv_rgb: np.ndarray, guess: np.ndarray, uav_grid: GridMap, uav_xyz: np.ndarray,
+              dst: list[DescriptorLevel], search: float | None, params: MergeParams,
+              rng: np.random.Generator) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Flow of the UGV cloud warped by ``guess`` -> voting -> affine fit; (fit of ugv0, matches from ugv0).
+
+    ``search``: None for the exhaustive coarse search over the UAV map, else a local search radius [m].
+    """
+    warped = apply(guess, ugv0)
+    ugv_grid = grid_map(warped, ugv_rgb, params)
+    src = descriptor_pyramid(ugv_grid, params)
+    flow, cost = cpm_flow(src, dst, search, rng, alpha=params.alpha, beta=params.beta)
+    idx_src, idx_dst = _matches(src[0], flow, cost, ugv_grid, uav_grid)
+    if len(idx_src) < params.min_inliers:
+        raise RegistrationError(f"no overlap: only {len(idx_src)} cells found a match in the UAV map")
+    fit = _robust_fit(warped[idx_src], uav_xyz[idx_dst], params) @ guess
+    return fit, (ugv0[idx_src], uav_xyz[idx_dst])
+
+
+def _matches(src: DescriptorLevel, flow: np.ndarray, cost: np.ndarray, ugv_grid: GridMap,
+             uav_grid: GridMap) -> tuple[np.ndarray, np.ndarray]:
+    """Point indices of the flow's 3D correspondences: the UGV point nearest each source cell centre
+    and the UAV point nearest the flowed position (the grid maps' nearest 3D points, thesis 4.2.3)."""
     ok = cost < BAD_COST
     centres = src.centres()[ok]
-    target = centres + flow[ok]
-    h, w = dst.valid.shape
-    tj = np.clip(np.rint((target[:, 0] - dst.x0) / dst.cell).astype(np.int64), 0, w - 1)
-    ti = np.clip(np.rint((target[:, 1] - dst.y0) / dst.cell).astype(np.int64), 0, h - 1)
-    return (np.column_stack([centres, src.heights[ok]]),
-            np.column_stack([target, dst.heights[ti, tj]]))
+    a, b = ugv_grid.nearest_at(centres), uav_grid.nearest_at(centres + flow[ok])
+    both = (a >= 0) & (b >= 0)
+    return a[both], b[both]
 
 
 def _robust_fit(src: np.ndarray, dst: np.ndarray, params: MergeParams) -> np.ndarray:
@@ -254,13 +315,16 @@ def _residual(uav_xyz, uav_rgb, ugv0, ugv_rgb, matrix, params: MergeParams, rng)
     return float(np.median(dist))
 
 
-def _verdict(matrix: np.ndarray, inliers: int, residual: float, params: MergeParams) -> tuple[str, bool]:
+def _verdict(matrix: np.ndarray, inliers: int, fraction: float, residual: float,
+             params: MergeParams) -> tuple[str, bool]:
     try:
         _, scales = polar_2d(matrix[:2, :2])
     except ValueError as exc:
         return str(exc), False
     if inliers < params.min_inliers:
         return f"low confidence: {inliers} inlier matches < {params.min_inliers}", False
+    if fraction < params.min_inlier_fraction:
+        return f"low confidence: {fraction:.2f} of the matches agree < {params.min_inlier_fraction}", False
     if residual > params.max_residual_m:
         return f"low confidence: residual {residual:.3f} m > {params.max_residual_m} m", False
     if scales.min() < 0.5 or scales.max() > 2.0:
