@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from agrigraph import msgs
 from agrigraph.testing import NodeHarness
@@ -118,3 +121,24 @@ def test_follower_node_rejects_bad_params() -> None:
 
     with pytest.raises((ParamError, ValueError), match="pattern"):
         NodeHarness(RowFollower, params={"pattern": "Z"})
+
+
+@functools.cache
+def shared_follower() -> NodeHarness:
+    from nodes.sim.follower_node import RowFollower
+
+    return NodeHarness(RowFollower, params={"pattern": "A"})
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True, width=32),
+                          st.floats(allow_nan=True, allow_infinity=True, width=32),
+                          st.floats(-1e3, 1e3), st.floats(0.0, 0.3)), min_size=1, max_size=8))
+def test_follower_node_survives_arbitrary_poses(poses: list[tuple[float, float, float, float]]) -> None:
+    h = shared_follower()          # one node for all examples: its state carries over, like a long run
+    for x, y, yaw, dt in poses:
+        h.feed("pose", pose_msg(h.clock.now_ns(), x, y, yaw))
+        h.advance(dt)
+    counters = h.status()["counters"]
+    assert counters["handler_errors"] == 0
+    assert all(np.isfinite(m.twist.linear.x) and np.isfinite(m.twist.angular.z) for m in h.outputs["cmd_vel"])
