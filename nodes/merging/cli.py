@@ -28,6 +28,7 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--baselines", default="icp,cpd,fpfh_ransac,rgb_grid",
                    help="comma-separated baselines to run beside the pipeline ('' for none)")
     p.add_argument("--out", type=Path, help="also write the JSON result to this file")
+    p.add_argument("--plot", type=Path, help="write success-rate curves (PNG) of the result here")
     p.add_argument("--log", type=Path, help="write every trial's record to this file (JSON lines)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
 
@@ -58,6 +59,10 @@ def run_eval(args: argparse.Namespace) -> int:
         log_file.close()
     if args.out:
         args.out.write_text(json.dumps(result, indent=1, sort_keys=True))
+    if args.plot:
+        from nodes.merging.plots import plot_result
+
+        plot_result(result, args.plot)
     if args.json:
         print_json(result)
     else:

@@ -20,9 +20,9 @@ from nodes.merging.affine import registration_errors
 from nodes.merging.baselines import BASELINES
 from nodes.merging.pipeline import MergeParams, RegistrationError, register_clouds
 
-DT_M = (0.5, 2.5, 5.0)
+DT_M = (1.0, 3.0, 5.0)
 DYAW_RAD = (0.0, 0.1, 0.2)
-SCALE_ERR = (0.0, 0.1, 0.2, 0.3)
+SCALE_ERR = (0.0, 0.15, 0.3)
 LIMITS = {"translation_m": 0.05, "rotation_rad": 0.1, "scale": 0.025}
 UGV_HALF_M = 1.5  # the UGV patch is 3 m x 3 m
 UAV_HALF_M = 9.0  # the UAV patch reaches 7.5 m beyond it on every side
