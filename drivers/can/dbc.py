@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import cantools
@@ -13,12 +14,21 @@ class CanConfigError(ValueError):
 
 
 def load_dbc(path: str | Path) -> Database:
-    """Load and strictly check a DBC file; raises CanConfigError naming the file and the problem."""
+    """Load and strictly check a DBC file; raises CanConfigError naming the file and the problem.
+
+    Parsed databases are cached by path, size and modification time (never modified by callers).
+    """
     path = Path(path)
     if not path.is_file():
         raise CanConfigError(f"{path}: DBC file not found")
+    stat = path.stat()
+    return _parse(str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+
+
+@lru_cache(maxsize=16)
+def _parse(path: str, size: int, mtime_ns: int) -> Database:
     try:
-        db = cantools.database.load_file(str(path), database_format="dbc", strict=True)
+        db = cantools.database.load_file(path, database_format="dbc", strict=True)
     except Exception as exc:  # cantools raises parse, overlap and attribute errors of many types
         raise CanConfigError(f"{path}: not a valid DBC file: {type(exc).__name__}: {exc}") from exc
     if not db.messages:

@@ -28,6 +28,15 @@ def crc8_sae_j1850(data: bytes) -> int:
     return crc ^ 0xFF
 
 
+def _or_bits(bits: list[bytes], value: int) -> bytearray:
+    out = bytearray(len(bits[0]))
+    for k, placed in enumerate(bits):
+        if value >> k & 1:
+            for i, byte in enumerate(placed):
+                out[i] |= byte
+    return out
+
+
 class FrameProtection:
     """Counter and checksum signals of one DBC message: seal outgoing payloads, verify incoming ones."""
 
@@ -44,9 +53,10 @@ class FrameProtection:
         self.checksum_signal = checksum_signal
         self.counter_modulo = 1 << message.get_signal_by_name(counter_signal).length
         raw_zero = {s.name: 0 for s in message.signals}
-        # payload bits of each checksum value alone: sealing ORs one in instead of encoding twice
-        self._placed = [message.encode({**raw_zero, checksum_signal: crc}, scaling=False, strict=False)
-                        for crc in range(256)]
+        # payload bits of each checksum value alone (from its 8 single-bit placements): sealing ORs
+        # one in instead of encoding the frame twice
+        bits = [message.encode({**raw_zero, checksum_signal: 1 << k}, scaling=False, strict=False) for k in range(8)]
+        self._placed = [bytes(_or_bits(bits, crc)) for crc in range(256)]
         self._keep = bytes(~b & 0xFF for b in self._placed[0xFF])
         self._id_bytes = message.frame_id.to_bytes(4, "little")[: 4 if message.is_extended_frame else 2]
 

@@ -221,7 +221,7 @@ def _load_yaml(path: Path) -> dict:
     if not path.is_file():
         raise CanConfigError(f"{path}: mapping file not found")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=yaml.CSafeLoader)  # libyaml: ~6x faster than safe_load
     except yaml.YAMLError as exc:
         raise CanConfigError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict):
@@ -354,8 +354,13 @@ def load_mapping(path: str | Path, ports: dict[str, str] | None = None,
     data = _load_yaml(path)
     c = _Checker(path)
     c.table(data, "top level", {"dbc", "integrity", "outputs", "inputs"}, {"dbc"})
-    dbc_path = Path(dbc_override) if dbc_override else path.parent / str(data["dbc"])
-    c.db, c.dbc_path = load_dbc(dbc_path), dbc_path
+    if not dbc_override and not (isinstance(data["dbc"], str) and data["dbc"]):
+        raise c.fail("dbc", f"expected a DBC file name, got {data['dbc']!r}")
+    dbc_path = Path(dbc_override) if dbc_override else path.parent / data["dbc"]
+    try:
+        c.db, c.dbc_path = load_dbc(dbc_path), dbc_path
+    except CanConfigError as exc:
+        raise c.fail("dbc", str(exc)) from None
     protections: dict[str, FrameProtection] = {}
     if "integrity" in data:
         integ = c.table(data["integrity"], "integrity", {"algorithm", "counter", "checksum", "messages"},

@@ -4,6 +4,8 @@ from pathlib import Path
 
 import pytest
 import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from drivers.can import ROVER_DBC, ROVER_MAPPING, TRACTOR_MAPPING
 from drivers.can.dbc import CanConfigError
@@ -27,7 +29,7 @@ def test_shipped_mappings_load_against_the_driver_ports():
 
 
 def _base() -> dict:
-    return yaml.safe_load(ROVER_MAPPING.read_text())
+    return yaml.load(ROVER_MAPPING.read_text(), Loader=yaml.CSafeLoader)
 
 
 def _edit(fn):
@@ -96,3 +98,36 @@ def test_broken_mapping_files(tmp_path: Path, text, problem):
 def test_missing_mapping_file(tmp_path: Path):
     with pytest.raises(CanConfigError, match="mapping file not found"):
         load_mapping(tmp_path / "none.yaml")
+
+
+def _paths(node, prefix=()):
+    yield prefix
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from _paths(value, (*prefix, key))
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            yield from _paths(value, (*prefix, i))
+
+
+JUNK = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=12),
+                    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=6), inner,
+                                                                                 max_size=3), max_leaves=6)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(path=st.sampled_from([p for p in _paths(_base()) if p]), junk=JUNK)
+def test_any_corrupted_value_is_a_config_error_never_a_crash(tmp_path, path, junk):
+    data = _base()
+    node = data
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = junk
+    if not (tmp_path / "rover.dbc").exists():  # written once: the parsed DBC is cached by mtime
+        (tmp_path / "rover.dbc").write_text(ROVER_DBC.read_text())
+    mapping = tmp_path / "fuzz.yaml"
+    mapping.write_text(yaml.dump(data, Dumper=yaml.CSafeDumper))
+    try:
+        load_mapping(mapping, PORTS)
+    except CanConfigError as exc:
+        assert str(mapping) in str(exc)
