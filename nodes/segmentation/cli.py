@@ -22,7 +22,6 @@ def _add_selection(p: argparse.ArgumentParser) -> None:
     p.add_argument("--folds", type=int, help="k-fold cross-validation over the image ids (with --fold)")
     p.add_argument("--fold", type=int, help="which fold (0..k-1): train uses the other folds, eval this one")
     p.add_argument("--fold-seed", type=int, default=0, help="seed of the fold shuffle (default 0)")
-    p.add_argument("--layout", default="rnir", help="channel layout: rnir, rgbnir, rgb (default rnir)")
 
 
 def _ids(root: Path, fmt: str, args: argparse.Namespace, held_out: bool) -> list[str]:
@@ -61,6 +60,7 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--limit", nargs="+", type=int,
                    help="use at most N images of each --data folder (chosen with --seed; 0 = all)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: fastest on a busy machine)")
+    p.add_argument("--layout", default="rnir", help="input channel layout: rnir, rgbnir, rgb (default rnir)")
     _add_selection(p)
 
 
@@ -105,11 +105,27 @@ def run_train(args: argparse.Namespace) -> int:
 
     trainer = train_blob if kind == "blob" else train_pixel
     model = trainer(sources, mix, cfg, checkpoint=checkpoint, report=report)
-    meta = {"model": args.model, "command": "agrigraph " + " ".join(sys.argv[1:]) if sys.argv else "",
+    meta = {"model": args.model, "command": _command_line("train segmentation", args),
             "data": used, "mix": mix, "config": vars(cfg), "train_seconds": round(time.time() - t0, 1)}
     save(args.out, model, meta)
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
+
+
+def _command_line(words: str, args: argparse.Namespace) -> str:
+    """The command that reproduces ``args`` (every option spelled out)."""
+    parts = [f"agrigraph {words}"]
+    for key, value in vars(args).items():
+        if key.startswith("_") or key.endswith("command") or value is None or value is False:
+            continue
+        flag = "--" + key.replace("_", "-")
+        if value is True:
+            parts.append(flag)
+        elif isinstance(value, list):
+            parts.append(flag + " " + " ".join(str(v) for v in value))
+        else:
+            parts.append(f"{flag} {value}")
+    return " ".join(parts)
 
 
 def _no_folds(args: argparse.Namespace) -> argparse.Namespace:
@@ -140,8 +156,6 @@ def run_eval(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     fmt = args.format or datasets.detect_format(args.data)
     model = load(args.model, mode=args.mode)
-    if model.layout != args.layout and args.layout != "rnir":
-        raise SystemExit(f"error: model {args.model} reads layout {model.layout!r}, not {args.layout!r}")
     ids = _ids(args.data, fmt, args, held_out=True)
     samples = (datasets.load(args.data, fmt, model.layout, [i])[0] for i in ids)
     result = evaluate(model, progress(samples, total=len(ids), desc="eval"), blobs=isinstance(model, BlobSegmenter))
