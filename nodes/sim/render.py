@@ -282,15 +282,12 @@ def _paint(plants: list[PlantInstance], proj: _Camera | _Ortho) -> _Painted:
 
 
 
-def _soft_shadow(labels: np.ndarray, height: np.ndarray, proj: _Camera | _Ortho, light: Light,
-                 grid: tuple[int, int]) -> np.ndarray:
+def _soft_shadow(painted: _Painted, proj: _Camera | _Ortho, light: Light, grid: tuple[int, int]) -> np.ndarray:
     """Shadow density (0..1) of the canopy on the ground, on the soil grid, offset away from the sun."""
-    h, w = labels.shape
     hc, wc = grid
-    veg = np.zeros((hc * _STEP, wc * _STEP), np.float32)
-    veg[:h, :w] = labels > 0
-    cover = veg.reshape(hc, _STEP, wc, _STEP).mean(axis=(1, 3))
-    mean_h = float(height.sum() / max(veg.sum(), 1.0))
+    row, col = np.divmod(painted.pix, painted.labels.shape[1])
+    cover = np.bincount((row // _STEP) * wc + col // _STEP, minlength=hc * wc).reshape(hc, wc) / _STEP**2
+    mean_h = float(painted.height.ravel()[painted.pix].mean()) if painted.pix.size else 0.0
     reach = mean_h / np.tan(max(light.sun_elevation, 0.05)) / (proj.metres_per_pixel * _STEP)
     d_map = -np.array([np.cos(light.sun_azimuth), np.sin(light.sun_azimuth)])
     if isinstance(proj, _Camera):
@@ -347,7 +344,8 @@ def _develop(soil_dn: np.ndarray, pix: np.ndarray, veg_dn: np.ndarray, noise: np
                 buf += noise[ch, lo:hi] * noise_gain
             if blur:  # after the noise: sensor grain is a little correlated, as in the JAI images
                 _blur(buf)
-            out = np.clip(buf[r0 - lo : r1 - lo], 0, 255)
+            out = buf[r0 - lo : r1 - lo]
+            np.clip(out, 0, 255, out=out)
             if ch < 3:
                 rgb[r0:r1, :, ch] = out
             else:
@@ -371,7 +369,7 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     refl = soil_reflectance(gx, gy, seed=soil_seed, look=soil)
     lit = clod_shading(gx, gy, seed=soil_seed, look=soil, sun_azimuth=light.sun_azimuth,
                        sun_elevation=light.sun_elevation)
-    shadow = _soft_shadow(painted.labels, painted.height, proj, light, gx.shape)
+    shadow = _soft_shadow(painted, proj, light, gx.shape)
     lit = lit * (1.0 - light.shadow_strength * np.clip(shadow, 0.0, 1.0)) * light.intensity
     lit = lit * _vignette(rows[:, None], cols[None, :], shape, response.vignetting)
     # crevices and shadows are lit by skylight and light scattered by the canopy: redder bands lose more

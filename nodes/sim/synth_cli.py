@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
 import time
 from multiprocessing import get_context
@@ -59,7 +60,7 @@ def run_synth(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(config, args.seed, i) for i in range(args.n)]
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), _cpu_seconds()
     if args.workers > 1 and args.n > 1:
         with get_context("fork").Pool(args.workers) as pool:
             for files in progress(pool.imap(_sample_job, jobs), total=args.n, desc="synth"):
@@ -68,9 +69,16 @@ def run_synth(args: argparse.Namespace) -> int:
         for job in progress(jobs, total=args.n, desc="synth"):
             _write(out, _sample_job(job))
     write_index(out, config, args.seed, args.n)
-    elapsed = time.perf_counter() - start
-    print(f"wrote {args.n} samples to {out} in {elapsed:.1f} s ({args.n / elapsed:.2f} images/s)")
+    elapsed, cpu = time.perf_counter() - start, _cpu_seconds() - cpu_start
+    print(f"wrote {args.n} samples to {out} in {elapsed:.1f} s ({args.n / elapsed:.2f} images/s; "
+          f"{1000 * cpu / args.n:.0f} ms CPU per image over all processes, load {os.getloadavg()[0]:.1f})")
     return 0
+
+
+def _cpu_seconds() -> float:
+    """User + system CPU time of this process and its finished children (the pool workers)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def _write(out: Path, files: dict[str, bytes]) -> None:
