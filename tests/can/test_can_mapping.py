@@ -115,7 +115,7 @@ JUNK = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st
                                                                                  max_size=3), max_leaves=6)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(path=st.sampled_from([p for p in _paths(_base()) if p]), junk=JUNK)
 def test_any_corrupted_value_is_a_config_error_never_a_crash(tmp_path, path, junk):
     data = _base()

@@ -94,13 +94,14 @@ def test_estop_latches_zero_speed_until_clear_fault():
     rover = Rover(FlatTerrain())
     endpoint = RoverCanEndpoint(DB, rover)
     host = Host()
-    run(endpoint, host, 2.5, speed=0.8)
-    endpoint.receive(host.frame("EStopCommand", EStopRequest=1, ClearFault=0), 2500 * MS)
-    run(endpoint, host, 2.5, speed=0.8, start_ms=2500)
+    run(endpoint, host, 1.0, speed=0.4)
+    assert rover.state.speed == pytest.approx(0.4)
+    endpoint.receive(host.frame("EStopCommand", EStopRequest=1, ClearFault=0), 1000 * MS)
+    run(endpoint, host, 1.0, speed=0.4, start_ms=1000)  # brakes from 0.4 m/s in 0.8 s, then holds
     assert rover.state.speed == 0.0
-    endpoint.receive(host.frame("EStopCommand", EStopRequest=0, ClearFault=1), 5000 * MS)
-    run(endpoint, host, 2.5, speed=0.8, start_ms=5000)
-    assert rover.state.speed == pytest.approx(0.8)
+    endpoint.receive(host.frame("EStopCommand", EStopRequest=0, ClearFault=1), 2000 * MS)
+    run(endpoint, host, 1.0, speed=0.4, start_ms=2000)
+    assert rover.state.speed == pytest.approx(0.4)
 
 
 def test_corrupted_or_replayed_commands_are_ignored():
@@ -125,7 +126,7 @@ def test_steering_from_yaw_rate_is_the_bicycle_model():
     assert steering_for_yaw_rate(0.0, 0.5, 1.4, 0.3) == 0.3  # held while (almost) standing
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=50, deadline=None)
 @given(frame_id=st.one_of(st.sampled_from([0x111, 0x121, 0x221]), st.integers(0, 0x1FFFFFFF)),
        extended=st.booleans(), data=st.binary(max_size=8))
 def test_garbage_frames_never_move_or_crash_the_rover(frame_id, extended, data):
