@@ -12,6 +12,7 @@ from typing import Any
 import can
 
 from agrigraph import msgs
+from agrigraph.cli import progress
 from drivers.can import ROVER_MAPPING
 from drivers.can.hil import moved_towards, percentile, run_loopback, run_ping
 from drivers.can.mapping import load_mapping
@@ -121,13 +122,17 @@ def hil_latency(workdir: Path, transport: str, trials: int) -> dict[str, Any]:
 
 
 def run_bench(trials: int = 30, pings: int = 500, workdir: Path | None = None) -> dict[str, Any]:
-    """Every measurement of docs/can.md in one JSON-able dict."""
-    report: dict[str, Any] = {"codec": codec_costs()}
+    """Every measurement of docs/can.md in one JSON-able dict (progress bar on a TTY)."""
+    report: dict[str, Any] = {}
+    stages = ["codec", "udp_multicast", "unix"]
     with tempfile.TemporaryDirectory(dir=workdir) as tmp:
-        for transport in ("udp_multicast", "unix"):
-            sub = Path(tmp) / transport
+        for stage in progress(stages, desc="bench can"):
+            if stage == "codec":
+                report["codec"] = codec_costs()
+                continue
+            sub = Path(tmp) / stage
             sub.mkdir()
-            report[transport] = {"frame_rtt_ms": _summary(run_ping(sub, count=pings, transport=transport)),
-                                 **hil_latency(sub, transport, trials)}
+            report[stage] = {"frame_rtt_ms": _summary(run_ping(sub, count=pings, transport=stage)),
+                             **hil_latency(sub, stage, trials)}
     report["load_average_1min"] = os.getloadavg()[0]
     return report
