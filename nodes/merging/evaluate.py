@@ -119,6 +119,8 @@ def run_trials(crop: str, trials: int, seed: int, scenes: int, methods: Iterable
     records: dict[str, list[dict]] = {n: [] for n in names}
     conditions = list(itertools.product(DT_M, DYAW_RAD, SCALE_ERR))
     jobs = [(c, k, (i + k) % scenes) for i, c in enumerate(conditions) for k in range(trials)]
+    # a seeded shuffle: a run cut short (see --log) still covers the whole envelope evenly
+    jobs = [jobs[i] for i in np.random.default_rng(seed).permutation(len(jobs))]
     for (dt, dyaw, scale), k, scene_index in progress(jobs):
         rng = np.random.default_rng([seed, int(dt * 100), int(dyaw * 1000), int(scale * 100), k])
         scene = rendered[scene_index]
