@@ -37,8 +37,9 @@ class Ekf:
     """Extended Kalman filter over (x, y, z, roll, pitch, yaw, v, wz)."""
 
     def __init__(self, q_diag: np.ndarray | None = None, init_distance_m: float = 2.0) -> None:
+        # robot_localization's default process_noise_covariance (x, y, z, roll, pitch, yaw, vx, vyaw)
         self.q = np.asarray(q_diag if q_diag is not None else
-                            [1e-4, 1e-4, 1e-3, 1e-4, 1e-4, 1e-4, 0.05, 0.05], dtype=float)
+                            [0.05, 0.05, 0.06, 0.03, 0.03, 0.06, 0.025, 0.02], dtype=float)
         self.init_distance_m = init_distance_m
         self.s: np.ndarray | None = None
         self.P = np.eye(N)
@@ -50,14 +51,16 @@ class Ekf:
         if self.s is None or self.t is None or t <= self.t:
             return
         dt = t - self.t
-        s = self.s
-        r = _rot(s[3], s[4], s[5])
-        f = np.eye(N)
-        fwd = r[:, 0]
-        s[:3] += fwd * s[6] * dt
-        s[5] = np.arctan2(np.sin(s[5] + s[7] * dt), np.cos(s[5] + s[7] * dt))
-        f[:3, 6] = fwd * dt
-        f[5, 7] = dt
+
+        def motion(s: np.ndarray) -> np.ndarray:
+            out = s.copy()
+            out[:3] += _rot(s[3], s[4], s[5])[:, 0] * s[6] * dt
+            out[5] = s[5] + s[7] * dt
+            return out
+
+        f = _numeric_jacobian(motion, self.s)
+        self.s = motion(self.s)
+        self.s[5] = np.arctan2(np.sin(self.s[5]), np.cos(self.s[5]))
         self.P = f @ self.P @ f.T + np.diag(self.q * dt)
         self.t = t
 
@@ -91,7 +94,7 @@ class Ekf:
     def gps(self, t: float, pos: np.ndarray, cov: np.ndarray, lever: np.ndarray) -> None:
         """GPS antenna position in map."""
         if self.s is None:
-            self._try_init(t, pos)
+            self._try_init(t, pos, lever)
             return
         self._predict(t)
 
@@ -100,7 +103,7 @@ class Ekf:
 
         self._update(np.asarray(pos, float), h, np.asarray(cov, float))
 
-    def _try_init(self, t: float, pos: np.ndarray) -> None:
+    def _try_init(self, t: float, pos: np.ndarray, lever: np.ndarray) -> None:
         """Start once the wheel track paired with GPS fixes spans ``init_distance_m``."""
         if self._wo is None:
             return
@@ -109,10 +112,10 @@ class Ekf:
         if len(src) < 3 or np.linalg.norm(src - src[0], axis=1).max() < self.init_distance_m:
             return
         dst = np.array([b[:2] for _, b in self._pairs])
-        yaw, tr = align_2d(src, dst)
-        c, s = np.cos(yaw), np.sin(yaw)
-        xy = np.array([[c, -s], [s, c]]) @ src[-1] + tr
-        self.s = np.array([xy[0], xy[1], float(pos[2]), 0.0, 0.0, yaw + self._wo[1], 0.0, 0.0])
+        yaw, _ = align_2d(src, dst)
+        heading = yaw + self._wo[1]
+        base = np.asarray(pos, float) - _rot(0.0, 0.0, heading) @ lever   # antenna -> base_link, level
+        self.s = np.array([base[0], base[1], base[2], 0.0, 0.0, heading, 0.0, 0.0])
         self.P = np.diag([1.0, 1.0, 1.0, 0.05, 0.05, 0.1, 1.0, 1.0])
         self.t = t
 

@@ -90,7 +90,12 @@ class MultiCueEstimator:
         self.streams = {name: Stream(name, keep_s=max(30.0, 10 * self.p.latency_s))
                         for name in ("wo", "gps", "vo", "imu", "lidar")}
         self.dem: GridMapLayer | None = None
-        self.lidar_registration = None  # set by the caller (nodes.fusion.lidar.LidarCue) when cue 'lidar'
+        self.lidar_registration = None
+        if "lidar" in self.cues:
+            from nodes.fusion.lidar import LidarCue  # open3d is imported only when the cue is on
+
+            self.lidar_registration = LidarCue(self.p.lidar_accumulate, self.p.lidar_voxel_m,
+                                               self.p.lidar_max_corr_m)
         self._trigger = DistanceTrigger(self.p.node_spacing_m)
         self._pending: list[tuple[float, np.ndarray, float]] = []
         self._travel = 0.0
@@ -262,7 +267,7 @@ class MultiCueEstimator:
             if ready is None:
                 return []
             self._init = []
-            start = time.perf_counter()
+            start = time.process_time()
             graph, values, stamps = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
             guesses: dict[int, gtsam.Pose3] = {}
             prev: NodeData | None = None
@@ -273,7 +278,7 @@ class MultiCueEstimator:
                 values.insert(X(n.k), guesses[n.k])
                 stamps[X(n.k)] = n.t - self.t0
             return self._update(ready, graph, values, stamps, start)
-        start = time.perf_counter()
+        start = time.process_time()
         prev = self.nodes[-1]
         guess = self.pose(prev.k).compose(self._wo_delta(prev, nd))
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
@@ -292,7 +297,7 @@ class MultiCueEstimator:
             self.poses = np.vstack([self.poses, np.zeros((max(256, len(new)), 12))])
         self._window_first = k_last - len(est) + 1
         self.poses[self._window_first:k_last + 1] = est
-        self.update_ms.append(1e3 * (time.perf_counter() - start))
+        self.update_ms.append(1e3 * (time.process_time() - start))
         if not np.all(np.isfinite(est)):
             raise FloatingPointError("the smoother estimate became non-finite")
         return [n.k for n in new]
@@ -338,6 +343,8 @@ class MultiCueEstimator:
                                                  p.gps_kernel, p.gps_kernel_k), "gps")
         if nd.up is not None:
             self._add_factor(graph, F.attitude_factor(X(k), nd.up, p.imu_sigma_rad), "imu")
+        elif "imu" not in self.cues:   # a ground robot stands near level: weak prior instead of the IMU
+            self._add_factor(graph, F.attitude_factor(X(k), np.array([0.0, 0.0, 1.0]), p.level_sigma_rad), "level")
         if "dem" in self.cues:
             self._dem_factor(k, lin, graph)
         if "mrf" in self.cues:
@@ -385,18 +392,21 @@ class MultiCueEstimator:
         self.linear_specs.append(("dem", k))
 
     def _mrf_rows(self, nd: NodeData, lin: gtsam.Values, graph: gtsam.NonlinearFactorGraph) -> None:
-        """MRF factors to the spatially nearest nodes of adjacent rows still inside the window."""
-        first = self._window_first
+        """MRF factors to the spatially nearest nodes of adjacent rows (other passes).
+
+        Online the neighbour is held at its current estimate (a unary factor on the new node): a
+        binary factor to a node one row back closes a loop that makes the fixed-lag smoother's
+        marginals dense (measured: seconds per update). The batch uses the binary form.
+        """
         last = len(self.nodes)
-        if last - first <= 0:
+        if last == 0:
             return
-        ids = np.arange(first, last)
+        ids = np.arange(last)
         xy = lin.atPose3(X(nd.k)).translation()[:2]
-        for j, d in row_neighbours(self.poses[first:last, 9:11], ids, xy, nd.k, self.p.mrf_radius_m,
+        for j, d in row_neighbours(self.poses[:last, 9:11], ids, xy, nd.k, self.p.mrf_radius_m,
                                    self.p.mrf_min_gap_nodes, self.p.mrf_rows):
-            if not lin.exists(X(j)):
-                lin.insert(X(j), self.pose(j))
-            self._add_factor(graph, F.mrf_factor(X(j), X(nd.k), lin, self.p.mrf_sigma_m, d), "mrf")
+            self._add_factor(graph, F.mrf_prior(X(nd.k), lin, float(self.poses[j, 11]), self.p.mrf_sigma_m, d),
+                             "mrf")
             self.linear_specs.append(("mrf", j, nd.k, d))
 
     # ------------------------------------------------------------------ output
@@ -446,7 +456,7 @@ class MultiCueEstimator:
         values = gtsam.Values()
         for n in self.nodes:
             values.insert(X(n.k), self.pose(n.k))
-        start = time.perf_counter()
+        start = time.process_time()
         n_factors = 0
         for _ in range(self.p.batch_passes):
             graph = gtsam.NonlinearFactorGraph(self.graph)
@@ -455,7 +465,7 @@ class MultiCueEstimator:
             params = gtsam.LevenbergMarquardtParams()
             params.setMaxIterations(50)
             values = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
-        seconds = time.perf_counter() - start
+        seconds = time.process_time() - start
         poses = gtsam.utilities.extractPose3(values)
         if not np.all(np.isfinite(poses)):
             raise FloatingPointError("the batch estimate became non-finite")

@@ -113,7 +113,7 @@ def run_ekf(records: list[tuple[str, Any]]) -> dict[str, Any]:
     stamps, xyz, ms = [], [], []
     for topic, msg in records:
         kind = TOPIC_KINDS.get(topic)
-        start = time.perf_counter()
+        start = time.process_time()
         try:
             if kind in ("tf_static", "datum"):
                 feeder.feed(kind, msg)
@@ -133,7 +133,7 @@ def run_ekf(records: list[tuple[str, Any]]) -> dict[str, Any]:
                 if ekf.position is not None:
                     stamps.append(t)
                     xyz.append(ekf.position)
-                    ms.append(1e3 * (time.perf_counter() - start))
+                    ms.append(1e3 * (time.process_time() - start))
         except convert.BadInput:
             continue
     if not stamps:

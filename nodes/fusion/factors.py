@@ -136,6 +136,14 @@ def mrf_factor(ki: int, kj: int, values: gtsam.Values, sigma_m: float,
     return _linear([ki, kj], [-_z_row(pose_i), _z_row(pose_j)], residual, sigma, values)
 
 
+def mrf_prior(k: int, values: gtsam.Values, z_neighbour: float, sigma_m: float,
+              distance_m: float) -> gtsam.LinearContainerFactor:
+    """MRF smoothness to a neighbour held at its estimate: r = z_k - z_j (online, 1/distance weight)."""
+    pose = values.atPose3(k)
+    sigma = sigma_m * np.sqrt(max(distance_m, 0.05))
+    return _linear([k], [_z_row(pose)], float(pose.translation()[2] - z_neighbour), sigma, values)
+
+
 def lidar_factor(ki: int, kj: int, delta: gtsam.Pose3, information: np.ndarray) -> gtsam.BetweenFactorPose3:
     """LiDAR registration between nodes i and j with the ICP information matrix (rot, trans order)."""
     info = 0.5 * (np.asarray(information, dtype=float) + np.asarray(information, dtype=float).T)

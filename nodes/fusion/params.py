@@ -8,7 +8,7 @@ ALL_CUES = ("gps", "wo", "vo", "imu", "amm", "dem", "mrf", "lidar")
 POSITIVE = (
     "node_spacing_m", "window_s", "latency_s", "max_gap_s", "max_speed_m_s", "wo_sigma_xy", "wo_sigma_yaw",
     "vo_sigma_rot", "vo_sigma_xy", "vo_sigma_z", "amm_sigma_lateral_m", "amm_sigma_z_m", "amm_sigma_tilt_rad",
-    "gps_kernel_k", "imu_sigma_rad", "dem_sigma_m", "mrf_sigma_m", "mrf_radius_m", "lidar_voxel_m",
+    "gps_kernel_k", "imu_sigma_rad", "level_sigma_rad", "dem_sigma_m", "mrf_sigma_m", "mrf_radius_m", "lidar_voxel_m",
     "lidar_max_corr_m", "init_distance_m",
 )
 
@@ -30,7 +30,7 @@ class FusionParams:
 
     cues: str = ",".join(ALL_CUES)
     node_spacing_m: float = 0.3          # thesis 3.2.1: one node every 0.3 m of wheel odometry
-    window_s: float = 400.0              # fixed lag: keeps the previous row's MRF neighbours inside
+    window_s: float = 60.0               # fixed lag of the online smoother [s]
     latency_s: float = 0.5               # wait this long (wheel-odometry time) for the other sensors
     max_gap_s: float = 1.0               # longest gap between two samples that are interpolated
     max_speed_m_s: float = 5.0           # a wheel-odometry step faster than this is a jump (refused)
@@ -47,6 +47,7 @@ class FusionParams:
     gps_kernel: str = "cauchy"
     gps_kernel_k: float = 2.0
     imu_sigma_rad: float = 0.01
+    level_sigma_rad: float = 0.1         # roll/pitch prior of a ground robot when the IMU cue is off
     dem_sigma_m: float = 1.0
     base_height_m: float = 0.0           # height of base_link above the terrain
     mrf_sigma_m: float = 0.05

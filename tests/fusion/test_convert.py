@@ -1,0 +1,87 @@
+"""Message conversion: good messages give the right numbers, bad ones a counted reason."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from agrigraph import msgs
+from nodes.fusion import convert
+from nodes.fusion.estimator import MultiCueEstimator
+from nodes.fusion.feeder import Feeder
+from nodes.sim.geodesy import Datum, LocalFrame
+from nodes.sim.ugv_sim import navsatfix_message, pointcloud_message, tf_static_message
+
+FRAME = LocalFrame(Datum(50.6, 7.0, 100.0))
+TF = convert.extrinsics(tf_static_message(0))
+
+
+def _fix(**kw: float) -> object:
+    lat, lon, alt = FRAME.to_wgs84(1.0, 2.0, 3.0)
+    fix = navsatfix_message(float(lat), float(lon), float(alt), 5_000_000_000, "gps_antenna", status=2,
+                            sigma=np.array([0.02, 0.02, 0.05]))
+    for key, value in kw.items():
+        setattr(fix, key, value)
+    return fix
+
+
+def test_gps_to_map_with_lever_arm() -> None:
+    t, pos, cov, lever = convert.gps(_fix(), FRAME, TF)
+    assert t == 5.0
+    np.testing.assert_allclose(pos, [1.0, 2.0, 3.0], atol=1e-6)
+    np.testing.assert_allclose(np.diag(cov), [0.02**2, 0.02**2, 0.05**2])
+    np.testing.assert_allclose(lever, [0.7, 0.0, 1.6])
+
+
+@pytest.mark.parametrize(("change", "reason"), [
+    ({"latitude": float("nan")}, "gps_nonfinite"),
+    ({"position_covariance_type": 0}, "gps_unknown_covariance"),
+    ({"latitude": 123.0}, "gps_out_of_range"),
+])
+def test_bad_gps_reasons(change: dict, reason: str) -> None:
+    with pytest.raises(convert.BadInput) as exc:
+        convert.gps(_fix(**change), FRAME, TF)
+    assert exc.value.reason == reason
+
+
+def test_gps_no_fix_no_datum_no_extrinsics() -> None:
+    fix = _fix()
+    fix.status.status = -1
+    with pytest.raises(convert.BadInput, match="gps_no_fix"):
+        convert.gps(fix, FRAME, TF)
+    with pytest.raises(convert.BadInput, match="gps_no_datum"):
+        convert.gps(_fix(), None, TF)
+    with pytest.raises(convert.BadInput, match="gps_no_extrinsics"):
+        convert.gps(_fix(), FRAME, {})
+
+
+def test_imu_up_from_orientation() -> None:
+    q = np.array([np.sin(0.05), 0.0, 0.0, np.cos(0.05)])   # roll 0.1 rad
+    imu = msgs.new("sensor_msgs/msg/Imu", header=msgs.header(0, "imu"),
+                   orientation=msgs.new("geometry_msgs/msg/Quaternion", x=q[0], y=q[1], z=q[2], w=q[3]))
+    _, up = convert.imu_up(imu, TF)
+    np.testing.assert_allclose(up, [0.0, np.sin(0.1), np.cos(0.1)], atol=1e-12)
+
+
+def test_cloud_roundtrip_and_truncation() -> None:
+    pts = np.array([[1.0, 2.0, 3.0], [np.nan, 0.0, 0.0], [4.0, 5.0, 6.0]])
+    msg = pointcloud_message(pts, 0, "lidar")
+    np.testing.assert_allclose(convert.cloud_xyz(msg), pts[[0, 2]], rtol=1e-6)
+    msg.data = msg.data[:20]
+    with pytest.raises(convert.BadInput, match="lidar_truncated"):
+        convert.cloud_xyz(msg)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.binary(max_size=64), st.integers(0, 40), st.integers(0, 3))
+def test_garbage_cloud_never_crashes_the_feeder(data: bytes, width: int, n_fields: int) -> None:
+    msg = pointcloud_message(np.zeros((1, 3)), 0, "lidar")
+    msg.data = np.frombuffer(data, dtype=np.uint8).copy()
+    msg.width = width
+    msg.fields = msg.fields[:n_fields]
+    est = MultiCueEstimator()
+    Feeder(est).feed("tf_static", tf_static_message(0))
+    Feeder(est).feed("lidar", msg)
+    assert sum(est.counters.values()) == 1
