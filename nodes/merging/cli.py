@@ -30,6 +30,7 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, help="also write the JSON result to this file")
     p.add_argument("--plot", type=Path, help="write success-rate curves (PNG) of the result here")
     p.add_argument("--log", type=Path, help="write every trial's record to this file (JSON lines)")
+    p.add_argument("--from-log", type=Path, help="summarize the trials of an earlier --log instead of running")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
 
 
@@ -37,7 +38,7 @@ def run_eval(args: argparse.Namespace) -> int:
     import torch
 
     from nodes.merging.baselines import BASELINES
-    from nodes.merging.evaluate import run_trials
+    from nodes.merging.evaluate import run_trials, summarize_log
 
     torch.set_num_threads(2)
     methods = [m for m in args.baselines.split(",") if m]
@@ -46,17 +47,11 @@ def run_eval(args: argparse.Namespace) -> int:
         print(f"error: unknown baselines {unknown} (known: {sorted(BASELINES)}) or trials/scenes < 1",
               file=sys.stderr)
         return 2
-    log_file = args.log.open("w") if args.log else None
-
-    def log(record: dict) -> None:
-        log_file.write(json.dumps(record) + "\n")
-        log_file.flush()
-
-    result = run_trials(args.crop, args.trials, args.seed, args.scenes, methods,
-                        progress=lambda jobs: progress(jobs, total=len(jobs), desc="registration"),
-                        log=log if log_file else None)
-    if log_file:
-        log_file.close()
+    if args.from_log:
+        result = summarize_log(args.from_log.read_text().splitlines())
+        result["crop"] = args.crop
+    else:
+        result = _run(args, methods, run_trials)
     if args.out:
         args.out.write_text(json.dumps(result, indent=1, sort_keys=True))
     if args.plot:
@@ -71,6 +66,22 @@ def run_eval(args: argparse.Namespace) -> int:
         for name, r in result["baselines"].items():
             print(f"  {name}: success {r['success_rate']:.3f}, runtime p50 {r['runtime_s_p50']:.2f} s")
     return 0
+
+
+def _run(args: argparse.Namespace, methods: list[str], run_trials) -> dict:
+    log_file = args.log.open("w") if args.log else None
+
+    def log(record: dict) -> None:
+        log_file.write(json.dumps(record) + "\n")
+        log_file.flush()
+
+    try:
+        return run_trials(args.crop, args.trials, args.seed, args.scenes, methods,
+                          progress=lambda jobs: progress(jobs, total=len(jobs), desc="registration"),
+                          log=log if log_file else None)
+    finally:
+        if log_file:
+            log_file.close()
 
 
 def _register_args(p: argparse.ArgumentParser) -> None:

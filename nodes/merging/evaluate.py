@@ -157,3 +157,19 @@ def summarize(records: list[dict]) -> dict:
         "cpu_s_p50": float(np.median([r["cpu_s"] for r in records])) if records else 0.0,
         "refused": int(sum(r["refused"] for r in records)),
     }
+
+
+def summarize_log(lines: Iterable[str]) -> dict:
+    """The result of a (possibly cut short) run from its ``--log`` JSON lines."""
+    import json
+
+    records: dict[str, list[dict]] = {}
+    for line in lines:
+        if line.strip():
+            r = json.loads(line)
+            records.setdefault(r["method"], []).append(r)
+    if "agricolmap" not in records:
+        raise ValueError("the log holds no agricolmap trial")
+    out = summarize(records.pop("agricolmap"))
+    out["baselines"] = {n: summarize(v) for n, v in records.items()}
+    return out

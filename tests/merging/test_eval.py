@@ -1,0 +1,47 @@
+import json
+
+import numpy as np
+import pytest
+
+from nodes.merging.affine import planar
+from nodes.merging.evaluate import correct, summarize, summarize_log
+from nodes.merging.plots import marginal, plot_result
+
+
+def _record(method, dt, ok, wall):
+    return {"method": method, "dt_m": dt, "dyaw_rad": 0.0, "scale_err": 0.0, "ok": ok, "refused": False,
+            "wall_s": wall, "cpu_s": wall / 2}
+
+
+def test_summary_fields_and_rates():
+    records = [_record("agricolmap", 1.0, True, 2.0), _record("agricolmap", 1.0, False, 4.0),
+               _record("agricolmap", 5.0, True, 3.0)]
+    s = summarize(records)
+    assert s["trials"] == 3 and s["success_rate"] == pytest.approx(2 / 3)
+    assert s["runtime_s_p50"] == 3.0 and s["runtime_s_max"] == 4.0 and s["cpu_s_p50"] == 1.5
+    assert s["success_by_condition"] == [{"dt_m": 1.0, "dyaw_rad": 0.0, "scale_err": 0.0, "rate": 0.5},
+                                         {"dt_m": 5.0, "dyaw_rad": 0.0, "scale_err": 0.0, "rate": 1.0}]
+
+
+def test_summarize_log_splits_methods_and_plots(tmp_path):
+    lines = [json.dumps(_record(m, dt, ok, 1.0)) for m, dt, ok in
+             [("agricolmap", 1.0, True), ("icp", 1.0, False), ("agricolmap", 3.0, True), ("icp", 3.0, True)]]
+    result = summarize_log(lines)
+    assert result["success_rate"] == 1.0 and result["baselines"]["icp"]["success_rate"] == 0.5
+    x, y = marginal(result["baselines"]["icp"]["success_by_condition"], "dt_m")
+    assert x.tolist() == [1.0, 3.0] and y.tolist() == [0.0, 1.0]
+    plot_result({**result, "crop": "test"}, tmp_path / "p.png")
+    assert (tmp_path / "p.png").stat().st_size > 1000
+    with pytest.raises(ValueError, match="no agricolmap"):
+        summarize_log(lines[1:2])
+
+
+def test_correct_applies_the_three_thesis_thresholds():
+    truth = planar(3.0, 1.0, 0.1)
+    c = np.zeros(2)
+    assert correct(planar(3.04, 1.0, 0.1), truth, c)
+    assert not correct(planar(3.06, 1.0, 0.1), truth, c)
+    assert not correct(planar(3.0, 1.0, 0.21), truth, c)
+    assert not correct(planar(3.0, 1.0, 0.1, 1.03), truth, c)
+    mirrored = np.diag([1.0, -1.0, 1.0, 1.0])
+    assert not correct(mirrored, truth, c)
