@@ -373,7 +373,7 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     lit = lit * (1.0 - light.shadow_strength * np.clip(shadow, 0.0, 1.0)) * light.intensity
     lit = lit * _vignette(rows[:, None], cols[None, :], shape, response.vignetting)
     # crevices and shadows are lit by skylight and light scattered by the canopy: redder bands lose more
-    lit_band = [lit ** np.float32(g) for g in (1.25, 1.1, 1.0, 0.85)]
+    lit_band = [lit ** np.float32(g) for g in (1.5, 1.25, 1.1, 0.8)]
     vig_veg = _vignette(painted.pix // shape[1], painted.pix % shape[1], shape, response.vignetting)
     veg_irr = painted.shade * vig_veg * light.intensity
     table = np.stack([plant_reflectance(p) for p in visible]) if visible else np.zeros((0, 4))

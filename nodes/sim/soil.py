@@ -19,8 +19,8 @@ from nodes.sim.noise import fractal_noise
 class SoilLook:
     """Parameters of the soil model (reflectances are dry-soil values in R, G, B, NIR)."""
 
-    dark: tuple[float, float, float, float] = (0.17, 0.14, 0.11, 0.19)  # humus-rich texture
-    light: tuple[float, float, float, float] = (0.27, 0.23, 0.18, 0.28)  # silty / dry crust texture
+    dark: tuple[float, float, float, float] = (0.15, 0.13, 0.1, 0.19)  # humus-rich texture
+    light: tuple[float, float, float, float] = (0.33, 0.25, 0.18, 0.29)  # silty / dry crust texture
     moisture: float = 0.35  # mean wetness in [0, 1]; wet soil is darker, NIR drops less than visible
     clod_scale_m: float = 0.035  # size of clods
     clod_relief: float = 1.5  # slope gain of the clod relief (stronger = harsher shading)
