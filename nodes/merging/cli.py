@@ -30,6 +30,7 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, help="also write the JSON result to this file")
     p.add_argument("--plot", type=Path, help="write success-rate curves (PNG) of the result here")
     p.add_argument("--log", type=Path, help="write every trial's record to this file (JSON lines)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (this machine is shared: 1 or 2)")
     p.add_argument("--from-log", type=Path, help="summarize the trials of an earlier --log instead of running")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
 
@@ -40,7 +41,7 @@ def run_eval(args: argparse.Namespace) -> int:
     from nodes.merging.baselines import BASELINES
     from nodes.merging.evaluate import run_trials, summarize_log
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(max(1, args.threads))
     methods = [m for m in args.baselines.split(",") if m]
     unknown = [m for m in methods if m not in BASELINES]
     if unknown or args.trials < 1 or args.scenes < 1:
@@ -90,6 +91,7 @@ def _register_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init", default="0,0,0,1,1",
                    help="initial guess x,y,yaw,sx,sy applied to the UGV cloud (metres, radians)")
     p.add_argument("--max-offset", type=float, default=5.5, help="largest initial translation error searched [m]")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (this machine is shared: 1 or 2)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
 
 
@@ -112,7 +114,7 @@ def run_register(args: argparse.Namespace) -> int:
     from nodes.merging.pipeline import MergeParams, RegistrationError, register_clouds
     from nodes.sim.clouds import read_ply
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(max(1, args.threads))
     try:
         init = parse_init(args.init)
         uav_xyz, uav_rgb = read_ply(args.uav)
