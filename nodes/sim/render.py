@@ -61,7 +61,7 @@ class CameraResponse:
     """
 
     gain: tuple[float, float, float, float] = (313.0, 300.0, 250.0, 339.0)
-    offset: tuple[float, float, float, float] = (32.0, 20.0, 10.0, 20.4)
+    offset: tuple[float, float, float, float] = (32.0, 26.0, 18.0, 20.4)
     noise_std: float = 12.0  # DN before the optical blur (about 4.5 DN after it): read, shot noise, grain
     vignetting: float = 0.25  # relative falloff in the image corners
     blur: bool = True  # slight optical blur (3-tap binomial)
