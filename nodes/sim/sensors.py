@@ -69,7 +69,7 @@ class GnssErrorModel:
 
 RTK_FIX = GnssErrorModel(bias_h_m=0.008, bias_v_m=0.015, tau_s=30.0, white_h_m=0.012, white_v_m=0.025)
 RTK_FLOAT = GnssErrorModel(bias_h_m=0.13, bias_v_m=0.16, tau_s=30.0, white_h_m=0.02, white_v_m=0.04)
-PPP = GnssErrorModel(bias_h_m=0.35, bias_v_m=1.6, tau_s=90.0, white_h_m=0.05, white_v_m=0.15)
+PPP = GnssErrorModel(bias_h_m=0.35, bias_v_m=1.6, tau_s=60.0, white_h_m=0.05, white_v_m=0.15)
 
 
 @dataclass(frozen=True)

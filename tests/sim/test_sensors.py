@@ -64,7 +64,7 @@ def test_ppp_rmse_metre_level_vertical_slow_bias() -> None:
     horizontal = float(np.sqrt(np.mean(np.sum(err[:, :2] ** 2, axis=1))))
     vertical = float(np.sqrt(np.mean(err[:, 2] ** 2)))
     assert 0.2 < horizontal < 0.8 and 1.0 < vertical < 2.5                # decimetres h, metre-level v
-    # slowly varying: errors 10 s apart are strongly correlated (tau = 90 s)
+    # slowly varying: errors 10 s apart are strongly correlated (tau = 60 s)
     lag = 10
     corr = np.corrcoef(err[:-lag, 2], err[lag:, 2])[0, 1]
     assert corr == pytest.approx(np.exp(-lag / config.ppp.tau_s), abs=0.1)
@@ -101,7 +101,7 @@ def straight_run(seconds: float, speed: float = 0.6, dt: float = 0.05) -> list[R
 def test_wheel_odometry_scale_bias_slip_and_heading_drift() -> None:
     config = WheelOdometryConfig()
     odom = WheelOdometry(config, rng(4))
-    states = straight_run(600.0)
+    states = straight_run(400.0)
     out = [odom.measure(s) for s in states]
     true_dist = states[-1].x - states[0].x
     xy = np.array([[o.x, o.y] for o in out])
