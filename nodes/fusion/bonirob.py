@@ -27,7 +27,7 @@ from agrigraph import msgs
 from agrigraph.record import McapWriter
 from nodes.fusion.geometry import quat_of
 from nodes.sim.geodesy import Datum, LocalFrame
-from nodes.sim.ugv_sim import TOPIC_TYPES, image_message, navsatfix_message, pointcloud_message
+from nodes.sim.ugv_sim import TOPIC_TYPES, image_message, pointcloud_message
 
 # The u-blox log carries no accuracy: a consumer receiver's typical std (east, north, up) [m].
 UBLOX_SIGMA_M = (1.5, 1.5, 3.0)
@@ -123,11 +123,20 @@ def _ground_truth(leica: np.ndarray, frame: LocalFrame, lever: np.ndarray) -> li
     return out
 
 
+def navsat_fix(lat: float, lon: float, alt: float, stamp_ns: int, frame_id: str, *, status: int,
+               sigma: np.ndarray | None, covariance_type: int) -> Any:
+    """``sensor_msgs/NavSatFix``; ``sigma`` (east, north, up std [m]) gives a diagonal covariance."""
+    cov = np.zeros(9) if sigma is None else np.diag(np.asarray(sigma, float) ** 2).ravel()
+    return msgs.new("sensor_msgs/msg/NavSatFix", header=msgs.header(stamp_ns, frame_id),
+                    status=msgs.new("sensor_msgs/msg/NavSatStatus", status=status, service=1),
+                    latitude=float(lat), longitude=float(lon), altitude=float(alt), position_covariance=cov,
+                    position_covariance_type=covariance_type)
+
+
 def _ublox_fix(row: np.ndarray) -> Any:
-    fix = navsatfix_message(row[1], row[2], row[3], _ns(row[0]), "ublox_gps", status=0,
-                            sigma=np.array(UBLOX_SIGMA_M))
-    fix.position_covariance_type = 1   # COVARIANCE_TYPE_APPROXIMATED: the log has no accuracy
-    return fix
+    # COVARIANCE_TYPE_APPROXIMATED (1): the log carries no accuracy, UBLOX_SIGMA_M is assumed
+    return navsat_fix(row[1], row[2], row[3], _ns(row[0]), "ublox_gps", status=0, sigma=np.array(UBLOX_SIGMA_M),
+                      covariance_type=1)
 
 
 def _velodyne(folder: Path) -> list[tuple[int, Any]]:
@@ -184,7 +193,8 @@ def import_bonirob(root: str | Path, out: str | Path, *, camera: bool = True) ->
         items += _camera(jai)
     t0 = min(stamp for _, stamp, _ in items)
     items += [("/tf_static", t0, _tf_static(ext, t0)),
-              ("/map/datum", t0, navsatfix_message(datum.lat, datum.lon, datum.alt, t0, "map", status=2, sigma=None))]
+              ("/map/datum", t0, navsat_fix(datum.lat, datum.lon, datum.alt, t0, "map", status=2, sigma=None,
+                                            covariance_type=0))]
     items.sort(key=lambda item: (item[1], item[0] not in ("/tf_static", "/map/datum")))
     counts: dict[str, int] = {}
     with McapWriter(out) as writer:

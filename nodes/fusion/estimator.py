@@ -25,6 +25,7 @@ from nodes.fusion.timeseries import DistanceTrigger
 from nodes.sim.gridmap import GridMapLayer
 
 MAX_ABS = 1e6   # metres: anything larger is not on a field
+INIT_ITERATIONS = 4
 CUE_OF_STREAM = {"wo": "wo", "gps": "gps", "vo": "vo", "imu": "imu", "lidar": "lidar"}
 
 
@@ -101,7 +102,7 @@ class MultiCueEstimator:
         self._travel = 0.0
         self._last_wo: np.ndarray | None = None
         self._init: list[NodeData] = []
-        self._align = (0.0, np.zeros(2), 0.0)  # odom -> map yaw, translation, initial altitude
+        self._align: tuple[float, np.ndarray, list[NodeData]] = (0.0, np.zeros(2), [])  # odom -> map
         self.nodes: list[NodeData] = []
         self.poses = np.zeros((0, 12))         # latest estimate of every node: rotation (9), translation (3)
         self.stamps: list[float] = []
@@ -112,6 +113,7 @@ class MultiCueEstimator:
         params = gtsam.ISAM2Params()
         self.smoother = gtsam.IncrementalFixedLagSmoother(self.p.window_s, params)
         self._window_first = 0
+        self._fresh: list[int] = []
 
     # ------------------------------------------------------------------ input
     def _push(self, stream: str, t: float, value: np.ndarray) -> bool:
@@ -250,13 +252,19 @@ class MultiCueEstimator:
             return None
         dst = np.array([n.gps[:2] for n in with_gps])
         yaw, t = align_2d(src, dst)
-        self._align = (yaw, t, float(np.median([n.gps[2] for n in with_gps])))
+        for _ in range(2):   # refit with the antenna moved to base_link by the lever arm at the fitted heading
+            base = np.array([n.gps[:2] - (gtsam.Rot3.Yaw(yaw + n.wo[2]).matrix() @ n.gps[12:15])[:2]
+                             for n in with_gps])
+            yaw, t = align_2d(src, base)
+        self._align = (yaw, t, with_gps)
         return list(self._init)
 
     def _initial_pose(self, nd: NodeData) -> gtsam.Pose3:
-        yaw0, t, z = self._align
+        """Odometry pose mapped by the GPS alignment, altitude from the GPS minus the lever arm (level)."""
+        yaw0, t, with_gps = self._align
         c, s = np.cos(yaw0), np.sin(yaw0)
         xy = np.array([[c, -s], [s, c]]) @ nd.wo[:2] + t
+        z = float(np.median([n.gps[2] - n.gps[14] for n in with_gps])) if with_gps else 0.0
         return gtsam.Pose3(gtsam.Rot3.Yaw(yaw0 + nd.wo[2]), np.array([xy[0], xy[1], z]))
 
     # ------------------------------------------------------------------ graph
@@ -277,7 +285,11 @@ class MultiCueEstimator:
                 prev = n
                 values.insert(X(n.k), guesses[n.k])
                 stamps[X(n.k)] = n.t - self.t0
-            return self._update(ready, graph, values, stamps, start)
+            result = self._update(ready, graph, values, stamps, start)
+            for _ in range(INIT_ITERATIONS):   # iSAM2 makes one Gauss-Newton step per update: converge first
+                self.smoother.update()
+            self.poses[:len(ready)] = gtsam.utilities.extractPose3(self.smoother.calculateEstimate())
+            return result
         start = time.process_time()
         prev = self.nodes[-1]
         guess = self.pose(prev.k).compose(self._wo_delta(prev, nd))
@@ -291,6 +303,7 @@ class MultiCueEstimator:
         self.smoother.update(graph, values, stamps)
         self.nodes.extend(new)
         self.stamps.extend(n.t for n in new)
+        self._fresh.extend(n.k for n in new)
         est = gtsam.utilities.extractPose3(self.smoother.calculateEstimate())
         k_last = new[-1].k
         if len(self.poses) <= k_last:
@@ -410,6 +423,11 @@ class MultiCueEstimator:
             self.linear_specs.append(("mrf", j, nd.k, d))
 
     # ------------------------------------------------------------------ output
+    def take_new(self) -> list[int]:
+        """Ids of the nodes added to the graph since the last call (whatever sample completed them)."""
+        fresh, self._fresh = self._fresh, []
+        return fresh
+
     @property
     def initialized(self) -> bool:
         """True once the odometry frame is aligned and nodes are in the graph."""

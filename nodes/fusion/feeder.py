@@ -25,14 +25,15 @@ class Feeder:
         self.est = estimator
         self.tf: dict[str, gtsam.Pose3] = {}
         self.frame: LocalFrame | None = None
+        self.last_error = ""
 
     def feed(self, kind: str, msg: Any) -> list[int]:
         """Use one message of input ``kind``; returns the ids of graph nodes it completed."""
         est = self.est
         try:
             if kind == "wheel_odom":
-                return est.add_wheel_odom(*convert.wheel_odom(msg))
-            if kind == "gps":
+                est.add_wheel_odom(*convert.wheel_odom(msg))
+            elif kind == "gps":
                 est.add_gps(*convert.gps(msg, self.frame, self.tf))
             elif kind == "visual_odom":
                 est.add_visual_odom(*convert.visual_odom(msg, self.tf))
@@ -52,6 +53,5 @@ class Feeder:
             est.counters[exc.reason] += 1
         except (AttributeError, TypeError, IndexError) as exc:
             est.counters[f"{kind}_malformed"] += 1
-            est.counters["last_error"] = 0  # keeps the key visible in status
             self.last_error = f"{kind}: {exc}"
-        return []
+        return est.take_new()

@@ -9,10 +9,11 @@ from hypothesis import strategies as st
 
 from agrigraph import msgs
 from nodes.fusion import convert
+from nodes.fusion.bonirob import navsat_fix
 from nodes.fusion.estimator import MultiCueEstimator
 from nodes.fusion.feeder import Feeder
 from nodes.sim.geodesy import Datum, LocalFrame
-from nodes.sim.ugv_sim import navsatfix_message, pointcloud_message, tf_static_message
+from nodes.sim.ugv_sim import pointcloud_message, tf_static_message
 
 FRAME = LocalFrame(Datum(50.6, 7.0, 100.0))
 TF = convert.extrinsics(tf_static_message(0))
@@ -20,8 +21,8 @@ TF = convert.extrinsics(tf_static_message(0))
 
 def _fix(**kw: float) -> object:
     lat, lon, alt = FRAME.to_wgs84(1.0, 2.0, 3.0)
-    fix = navsatfix_message(float(lat), float(lon), float(alt), 5_000_000_000, "gps_antenna", status=2,
-                            sigma=np.array([0.02, 0.02, 0.05]))
+    fix = navsat_fix(float(lat), float(lon), float(alt), 5_000_000_000, "gps_antenna", status=2,
+                     sigma=np.array([0.02, 0.02, 0.05]), covariance_type=2)
     for key, value in kw.items():
         setattr(fix, key, value)
     return fix

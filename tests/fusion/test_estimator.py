@@ -123,7 +123,8 @@ def test_multi_cue_graph_beats_raw_gps(run: Run) -> None:
 def test_cues_switch_off(run: Run) -> None:
     est = MultiCueEstimator(FusionParams(cues="gps,wo"))
     feed(est, run)
-    assert {k for k in est.counters if k.startswith("factor_")} == {"factor_prior", "factor_gps", "factor_wo"}
+    assert {k for k in est.counters if k.startswith("factor_")} == {"factor_prior", "factor_gps", "factor_wo",
+                                                                    "factor_level"}
 
 
 def test_silent_sensor_is_counted_and_nodes_continue(run: Run) -> None:
