@@ -83,7 +83,10 @@ class _Camera:
     def __init__(self, pose: tuple[float, ...], intrinsics: CameraIntrinsics, ground_z: float) -> None:
         if len(pose) != 4:
             raise ValueError(f"render_camera: pose must be (x, y, z, yaw), got {pose!r}")
-        values = [float(v) for v in pose] + [float(ground_z)]
+        try:
+            values = [float(v) for v in pose] + [float(ground_z)]
+        except (TypeError, ValueError):
+            raise ValueError(f"render_camera: pose and ground_z must be numbers, got {pose!r}, {ground_z!r}") from None
         if not all(np.isfinite(values)):
             raise ValueError(f"render_camera: pose/ground_z must be finite, got pose={pose!r} ground_z={ground_z!r}")
         self.x, self.y, self.z, yaw = values[:4]
@@ -359,6 +362,9 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     DN = offset + gain · vignetting · irradiance · reflectance, then blur and sensor noise.
     """
     shape = proj.shape
+    bad = [p for p in plants if not isinstance(p, PlantInstance)]
+    if bad:
+        raise TypeError(f"render: plants must be PlantInstance objects, got {type(bad[0]).__name__}: {bad[0]!r}")
     reach = proj.footprint_radius()
     visible = [p for p in plants if np.hypot(p.x - proj.x, p.y - proj.y) <= reach + plant_radius(p)]
     visible.sort(key=lambda p: float(_packed(p).keys[:, :, 2].max()))  # low plants first: taller ones cover them

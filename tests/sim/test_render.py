@@ -188,10 +188,18 @@ def test_full_size_default_frame() -> None:
 
 @pytest.mark.parametrize("pose", [
     (0.0, float("nan"), 0.5, 0.0), (0.0, 0.0, float("inf"), 0.0), (0.0, 0.0, 0.5), (0.0, 0.0, -0.1, 0.0),
+    ("a", 0.0, 0.5, 0.0), (None, 0.0, 0.5, 0.0),
 ])
 def test_bad_poses_raise(pose: tuple) -> None:
     with pytest.raises(ValueError, match="render_camera"):
         render_camera(_scene(), pose, SMALL)
+
+
+def test_wrong_plant_types_raise() -> None:
+    with pytest.raises(TypeError, match="PlantInstance"):
+        render_camera([("carrot", 0.0, 0.0)], (0.0, 0.0, 0.5, 0.0), SMALL)  # type: ignore[list-item]
+    with pytest.raises(ValueError, match="growth"):
+        render_camera([PlantInstance("carrot", 0.0, 0.0, 2.0, 0.0, 1, True)], (0.0, 0.0, 0.5, 0.0), SMALL)
 
 
 def test_camera_below_ground_and_bad_intrinsics_raise() -> None:
