@@ -7,6 +7,7 @@ species and the growth stage. Leaves come from the kinematic vein chain in ``lea
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -57,9 +58,10 @@ def species_look(species: str) -> SpeciesLook:
         raise ValueError(f"unknown plant species {species!r}; known: {sorted(SPECIES)}") from None
 
 
-def _check(plant: PlantInstance) -> None:
+def check_plant(plant: PlantInstance) -> None:
+    """Raise ValueError for an unknown species or a non-finite / out-of-range pose or growth."""
     values = (plant.x, plant.y, plant.growth, plant.yaw)
-    if not all(isinstance(v, int | float) and np.isfinite(v) for v in values):
+    if not all(isinstance(v, numbers.Real) and np.isfinite(v) for v in values):
         raise ValueError(f"plant has a non-finite or non-numeric pose/growth: {plant}")
     if not 0.0 <= plant.growth <= 1.0:
         raise ValueError(f"plant growth must be in [0, 1], got {plant.growth}")
@@ -117,7 +119,7 @@ def plant_leaves(plant: PlantInstance) -> tuple[Leaf, ...]:
 
     Leaves are ordered bottom layer first, so drawing them in order paints upper layers on top.
     """
-    _check(plant)
+    check_plant(plant)
     look = species_look(plant.species)
     rng = np.random.default_rng([int(plant.seed) & 0xFFFFFFFF, 7])
     g = float(plant.growth)

@@ -15,7 +15,7 @@ from functools import lru_cache
 import numpy as np
 from scipy import ndimage
 
-from nodes.sim.plants import PlantInstance, plant_leaves, plant_radius, plant_reflectance
+from nodes.sim.plants import PlantInstance, check_plant, plant_leaves, plant_radius, plant_reflectance
 from nodes.sim.soil import SoilLook, clod_shading, soil_reflectance, upsample_padded
 
 SOIL, CROP, WEED = 0, 1, 2
@@ -362,9 +362,10 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     DN = offset + gain · vignetting · irradiance · reflectance, then blur and sensor noise.
     """
     shape = proj.shape
-    bad = [p for p in plants if not isinstance(p, PlantInstance)]
-    if bad:
-        raise TypeError(f"render: plants must be PlantInstance objects, got {type(bad[0]).__name__}: {bad[0]!r}")
+    for plant in plants:  # every plant, also those outside the view: bad input is never dropped silently
+        if not isinstance(plant, PlantInstance):
+            raise TypeError(f"render: plants must be PlantInstance objects, got {type(plant).__name__}: {plant!r}")
+        check_plant(plant)
     reach = proj.footprint_radius()
     visible = [p for p in plants if np.hypot(p.x - proj.x, p.y - proj.y) <= reach + plant_radius(p)]
     visible.sort(key=lambda p: float(_packed(p).keys[:, :, 2].max()))  # low plants first: taller ones cover them

@@ -141,6 +141,11 @@ def test_bad_plants_raise_clear_errors(bad: PlantInstance) -> None:
         plant_leaves(bad)
 
 
+def test_numpy_scalars_are_valid_plant_values() -> None:
+    plant = PlantInstance("carrot", np.float32(0.1), np.int64(2), np.float64(0.4), np.float32(1.0), 3, True)
+    assert len(plant_leaves(plant)) > 3
+
+
 def test_vein_chain_rejects_bad_lengths() -> None:
     rng = np.random.default_rng(0)
     for length in (0.0, -1.0, float("nan")):

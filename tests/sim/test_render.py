@@ -200,6 +200,8 @@ def test_wrong_plant_types_raise() -> None:
         render_camera([("carrot", 0.0, 0.0)], (0.0, 0.0, 0.5, 0.0), SMALL)  # type: ignore[list-item]
     with pytest.raises(ValueError, match="growth"):
         render_camera([PlantInstance("carrot", 0.0, 0.0, 2.0, 0.0, 1, True)], (0.0, 0.0, 0.5, 0.0), SMALL)
+    with pytest.raises(ValueError, match="non-finite"):  # far outside the view: still an error, not a skip
+        render_camera([PlantInstance("carrot", float("nan"), 50.0, 0.5, 0.0, 1, True)], (0.0, 0.0, 0.5, 0.0), SMALL)
 
 
 def test_camera_below_ground_and_bad_intrinsics_raise() -> None:
