@@ -114,7 +114,7 @@ def run_trials(crop: str, trials: int, seed: int, scenes: int, methods: Iterable
     ``log`` receives every trial's record."""
     params = params or MergeParams()
     config, look = field_config(crop, seed)
-    rendered = [make_scene(config, i) for i in range(scenes)]
+    rendered: dict[int, Scene] = {}  # rendered on first use: a cut-short run logs trials early
     names = ["agricolmap", *methods]
     records: dict[str, list[dict]] = {n: [] for n in names}
     conditions = list(itertools.product(DT_M, DYAW_RAD, SCALE_ERR))
@@ -123,6 +123,8 @@ def run_trials(crop: str, trials: int, seed: int, scenes: int, methods: Iterable
     jobs = [jobs[i] for i in np.random.default_rng(seed).permutation(len(jobs))]
     for (dt, dyaw, scale), k, scene_index in progress(jobs):
         rng = np.random.default_rng([seed, int(dt * 100), int(dyaw * 1000), int(scale * 100), k])
+        if scene_index not in rendered:
+            rendered[scene_index] = make_scene(config, scene_index)
         scene = rendered[scene_index]
         ugv, truth = perturbed(scene, dt, dyaw, scale, rng)
         centre = ugv.xyz.mean(axis=0)
