@@ -1,0 +1,47 @@
+"""The blob pipeline end to end in its three modes, and the weights round trip."""
+
+import numpy as np
+import pytest
+import torch
+
+from nodes.segmentation.patchnets import cnet, snet
+from nodes.segmentation.pixelnet import PixelNet
+from nodes.segmentation.segmenters import BlobParams, BlobSegmenter, PixelSegmenter, load, save
+
+
+def _image(h=70, w=90):
+    rng = np.random.default_rng(0)
+    img = np.zeros((h, w, 2), np.uint8)
+    img[..., 0] = rng.integers(60, 80, (h, w))
+    img[..., 1] = img[..., 0]
+    img[20:40, 30:60] = (30, 200)                      # a plant: NDVI 0.74
+    return img
+
+
+@pytest.mark.parametrize("mode", ["blob", "grid", "dense"])
+def test_blob_modes_shapes_and_ndvi_gate(mode):
+    torch.manual_seed(0)
+    seg = BlobSegmenter(snet(2), cnet(2), "rnir", BlobParams(ndvi_threshold=0.3, min_area=1), mode)
+    result = seg.segment(_image())
+    assert result.labels.shape == (70, 90) and result.labels.dtype == np.uint8
+    assert result.labels[:15].max() == 0               # soil (NDVI 0) is never a plant
+    assert set(np.unique(result.labels)) <= {0, 1, 2}
+
+
+def test_blob_pipeline_needs_nir():
+    with pytest.raises(ValueError, match="red and NIR"):
+        BlobSegmenter(snet(3), cnet(3), "rgb", BlobParams())
+    with pytest.raises(ValueError, match="mode"):
+        BlobSegmenter(snet(2), cnet(2), "rnir", BlobParams(), mode="voting")
+
+
+def test_save_load_round_trip(tmp_path):
+    torch.manual_seed(1)
+    pix = PixelSegmenter(PixelNet(2, width=4), "rnir", ndvi_gate=0.25)
+    blob = BlobSegmenter(snet(2), cnet(2), "rnir", BlobParams(ndvi_threshold=0.15))
+    for model, name in ((pix, "p.pt"), (blob, "b.pt")):
+        save(tmp_path / name, model, {"command": "x"})
+        again = load(tmp_path / name)
+        np.testing.assert_array_equal(again.segment(_image()).labels, model.segment(_image()).labels)
+    assert load(tmp_path / "p.pt").ndvi_gate == 0.25
+    assert load(tmp_path / "b.pt").params.ndvi_threshold == 0.15
