@@ -41,10 +41,3 @@ def compose(rgb: np.ndarray | None, nir: np.ndarray | None, layout: str) -> np.n
         raise ValueError(f"bands of layout {layout!r} must be equal-sized 2-D planes, got {sorted(shapes)}")
     return np.stack(planes, axis=-1).astype(np.uint8, copy=False)
 
-
-def band(image: np.ndarray, layout: str, name: str) -> np.ndarray:
-    """One band (``r``, ``g``, ``b`` or ``nir``) of an HxWxC image in ``layout``."""
-    bands = check_layout(layout)
-    if name not in bands:
-        raise ValueError(f"layout {layout!r} has no {name!r} band (bands: {bands})")
-    return image[..., bands.index(name)]

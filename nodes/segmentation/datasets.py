@@ -6,7 +6,6 @@ label image (0 soil, 1 crop, 2 weed).
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -132,8 +131,3 @@ def folds(ids: list[str], k: int, seed: int) -> list[tuple[list[str], list[str]]
     parts = [sorted(order[i::k]) for i in range(k)]
     return [(sorted(set(ids) - set(p)), p) for p in parts]
 
-
-def write_json(path: Path, obj: dict) -> None:
-    """Write ``obj`` as indented JSON (creating the parent folder)."""
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
