@@ -24,7 +24,7 @@ class Sample:
     """One labelled image."""
 
     name: str
-    image: np.ndarray   # H x W x C uint8, bands of ``layout``
+    image: np.ndarray   # H x W x C, bands of ``layout`` (uint8 as read; float32 once downscaled)
     labels: np.ndarray  # H x W uint8, 0 soil / 1 crop / 2 weed
     layout: str
 
