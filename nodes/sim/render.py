@@ -21,6 +21,7 @@ from nodes.sim.soil import SoilLook, clod_shading, soil_reflectance, upsample_pa
 SOIL, CROP, WEED = 0, 1, 2
 _STEP = 4  # soil model resolution: every 4th pixel, bilinearly upsampled
 _BAND = 48  # rows per stripe of the final composition
+_BLUR_PASSES = 2  # binomial 3x3 passes: 2 = a 5x5 [1 4 6 4 1]/16 kernel, sigma 1 px (CWFID edge sharpness)
 
 
 @dataclass(frozen=True)
@@ -62,9 +63,9 @@ class CameraResponse:
 
     gain: tuple[float, float, float, float] = (313.0, 300.0, 250.0, 339.0)
     offset: tuple[float, float, float, float] = (32.0, 26.0, 18.0, 20.4)
-    noise_std: float = 12.0  # DN before the optical blur (about 4.5 DN after it): read, shot noise, grain
+    noise_std: float = 16.0  # DN before the optical blur (about 4.4 DN after it): read, shot noise, grain
     vignetting: float = 0.25  # relative falloff in the image corners
-    blur: bool = True  # slight optical blur (3-tap binomial)
+    blur: bool = True  # optical blur: _BLUR_PASSES passes of the 3-tap binomial (5x5 [1 4 6 4 1]/16)
 
 
 @dataclass
@@ -332,12 +333,12 @@ def _develop(soil_dn: np.ndarray, pix: np.ndarray, veg_dn: np.ndarray, noise: np
              noise_gain: np.float32, blur: bool, rgb: np.ndarray, nir: np.ndarray) -> None:
     """Compose the four bands in stripes of ``_BAND`` rows (cache-sized): soil, leaves, noise, blur, 8 bit.
 
-    Each stripe carries one halo row on either side so the 3x3 blur equals the full-image one.
+    Each stripe carries ``_BLUR_PASSES`` halo rows on either side so the blur equals the full-image one.
     """
     h, w = nir.shape
     for r0 in range(0, h, _BAND):
         r1 = min(h, r0 + _BAND)
-        lo, hi = max(0, r0 - 1), min(h, r1 + 1)
+        lo, hi = max(0, r0 - _BLUR_PASSES), min(h, r1 + _BLUR_PASSES)
         a, b = np.searchsorted(pix, [lo * w, hi * w])
         local = pix[a:b] - lo * w
         for ch in range(4):
@@ -346,7 +347,8 @@ def _develop(soil_dn: np.ndarray, pix: np.ndarray, veg_dn: np.ndarray, noise: np
             if noise is not None:
                 buf += noise[ch, lo:hi] * noise_gain
             if blur:  # after the noise: sensor grain is a little correlated, as in the JAI images
-                _blur(buf)
+                for _ in range(_BLUR_PASSES):
+                    _blur(buf)
             out = buf[r0 - lo : r1 - lo]
             np.clip(out, 0, 255, out=out)
             if ch < 3:
