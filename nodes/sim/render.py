@@ -272,9 +272,9 @@ def _paint(plants: list[PlantInstance], proj: _Camera | _Ortho) -> _Painted:
         zmax, np.where(is_crop, CROP, WEED),  # 11, 12
     ]).astype(np.float32)[part]
     row, col = np.divmod(pix, shape[1])
-    du = col - table[:, 0]
-    dv = row - table[:, 1]
-    s = np.clip(du * table[:, 2] + dv * table[:, 3], 0.0, 1.0)  # position along the midrib
+    du = col.astype(np.float32) - table[:, 0]  # float32 throughout: half the memory traffic
+    dv = row.astype(np.float32) - table[:, 1]
+    s = np.clip(du * table[:, 2] + dv * table[:, 3], np.float32(0.0), np.float32(1.0))  # position on the midrib
     lateral = np.minimum(np.abs(du * table[:, 5] - dv * table[:, 4]), 1.0)  # distance from it / half width
     rel_z = np.maximum(table[:, 6] * (1 - s) * (1 - 2 * s) + 4 * table[:, 7] * s * (1 - s)
                        + table[:, 8] * s * (2 * s - 1), 0.0)  # quadratic along the midrib
