@@ -17,18 +17,21 @@ def evaluate(model: PixelSegmenter | BlobSegmenter, samples: Iterable[Sample], b
     """Metrics over ``samples`` (see ``metrics.scores``) plus ``images`` and ``ms_per_image_p50``.
 
     Time is the median over images of ``model.segment`` on the decoded full image (uint8
-    array in, full-resolution labels out), after ``warmup`` untimed runs on the first image.
+    array in, full-resolution labels out), after ``warmup`` untimed runs on the first image:
+    wall clock (``ms_per_image_p50``) and this process's CPU time (``cpu_ms_per_image_p50``,
+    which a busy machine inflates much less; with one torch thread it is the idle wall time).
     With ``blobs`` also ``blob_ma`` and ``blob_map`` (``metrics.blob_scores``).
     """
     cm = np.zeros((3, 3), np.int64)
-    times, outcomes, n = [], [], 0
+    times, cpu_times, outcomes, n = [], [], [], 0
     for sample in samples:
         if n == 0:
             for _ in range(warmup):
                 model.segment(sample.image)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = model.segment(sample.image)
         times.append(time.perf_counter() - t0)
+        cpu_times.append(time.process_time() - c0)
         cm += confusion(sample.labels, result.labels)
         if blobs:
             outcomes += blob_outcomes(sample.labels, result.labels, result.score)
@@ -36,6 +39,7 @@ def evaluate(model: PixelSegmenter | BlobSegmenter, samples: Iterable[Sample], b
     if n == 0:
         raise ValueError("no images to evaluate")
     out = {"images": n, **scores(cm), "ms_per_image_p50": float(np.median(times) * 1000),
+           "cpu_ms_per_image_p50": float(np.median(cpu_times) * 1000),
            "confusion": cm.tolist()}
     if blobs:
         out.update(blob_scores(outcomes))
