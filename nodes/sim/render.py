@@ -16,7 +16,7 @@ import numpy as np
 from scipy import ndimage
 
 from nodes.sim.plants import PlantInstance, check_plant, plant_leaves, plant_radius, plant_reflectance
-from nodes.sim.soil import SoilLook, clod_shading, soil_reflectance, upsample_padded
+from nodes.sim.soil import SoilLook, clod_shading, soil_reflectance, upsample_columns, upsample_rows
 
 SOIL, CROP, WEED = 0, 1, 2
 _STEP = 4  # soil model resolution: every 4th pixel, bilinearly upsampled
@@ -322,14 +322,7 @@ def _blur(img: np.ndarray) -> None:
     img[:, 1:-1] += t
 
 
-def _soil_rows(padded: np.ndarray, lo: int, hi: int, width: int) -> np.ndarray:
-    """Rows ``lo..hi-1`` of the bilinear upsampling of an edge-padded coarse (every ``_STEP``-th pixel) grid."""
-    c0 = lo // _STEP
-    sub = padded[c0 : (hi - 1) // _STEP + 2]
-    return upsample_padded(sub, (hi - c0 * _STEP, width), _STEP)[lo - c0 * _STEP :]
-
-
-def _develop(soil_dn: np.ndarray, pix: np.ndarray, veg_dn: np.ndarray, noise: np.ndarray | None,
+def _develop(soil_cols: np.ndarray, pix: np.ndarray, veg_dn: np.ndarray, noise: np.ndarray | None,
              noise_gain: np.float32, blur: bool, rgb: np.ndarray, nir: np.ndarray) -> None:
     """Compose the four bands in stripes of ``_BAND`` rows (cache-sized): soil, leaves, noise, blur, 8 bit.
 
@@ -342,7 +335,7 @@ def _develop(soil_dn: np.ndarray, pix: np.ndarray, veg_dn: np.ndarray, noise: np
         a, b = np.searchsorted(pix, [lo * w, hi * w])
         local = pix[a:b] - lo * w
         for ch in range(4):
-            buf = _soil_rows(soil_dn[ch], lo, hi, w)
+            buf = upsample_rows(soil_cols[ch], lo, hi, _STEP)
             buf.ravel()[local] = veg_dn[ch, a:b]
             if noise is not None:
                 buf += noise[ch, lo:hi] * noise_gain
@@ -393,6 +386,7 @@ def _render(plants: list[PlantInstance], proj: _Camera | _Ortho, *, soil_seed: i
     soil_dn = np.stack([response.offset[ch] + bias + response.gain[ch] * refl[..., ch] * lit_band[ch]
                         for ch in range(4)]).astype(np.float32)
     soil_dn = np.pad(soil_dn, ((0, 0), (0, 1), (0, 1)), mode="edge")
+    soil_dn = np.stack([upsample_columns(band, shape[1], _STEP) for band in soil_dn])  # (4, hc + 1, W)
     leaf = table[painted.owner].T * veg_irr  # (4, N)
     leaf[:3] *= painted.visible
     veg_dn = np.asarray(response.offset)[:, None] + bias + np.asarray(response.gain)[:, None] * leaf

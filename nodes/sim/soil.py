@@ -48,20 +48,41 @@ def upsample(coarse: np.ndarray, shape: tuple[int, int], step: int) -> np.ndarra
 
 def upsample_padded(padded: np.ndarray, shape: tuple[int, int], step: int) -> np.ndarray:
     """``upsample`` of a grid that already carries one extra (edge) row and column at its end."""
-    h, w = shape
+    return upsample_rows(upsample_columns(padded, shape[1], step), 0, shape[0], step)
+
+
+def upsample_columns(padded: np.ndarray, width: int, step: int) -> np.ndarray:
+    """First half of ``upsample_padded``: interpolate along rows to ``width`` columns (rows stay coarse)."""
     wc = padded.shape[1] - 1
-    rows = np.empty((h, wc + 1), np.float32)
+    if (wc - 1) * step < width - 1:
+        raise ValueError(f"upsample: {wc} columns at step {step} do not cover {width}")
+    out = np.empty((padded.shape[0], width), np.float32)
     for j in range(step):
-        n = len(range(j, h, step))
+        n = len(range(j, width, step))
         f = np.float32(j / step)
-        np.multiply(padded[:n], 1 - f, out=rows[j::step])
-        rows[j::step] += f * padded[1 : n + 1]
-    out = np.empty((h, w), np.float32)
+        np.multiply(padded[:, :n], 1 - f, out=out[:, j::step])
+        out[:, j::step] += f * padded[:, 1 : n + 1]
+    return out
+
+
+def upsample_rows(columns: np.ndarray, lo: int, hi: int, step: int) -> np.ndarray:
+    """Second half: fine rows ``lo..hi-1`` from a column-interpolated grid (with its extra last row).
+
+    Whole rows are blended, so the writes are contiguous; returns a C-contiguous array.
+    """
+    out = np.empty((max(hi - lo, 0), columns.shape[1]), np.float32)
     for j in range(step):
-        n = len(range(j, w, step))
+        first = lo + (j - lo) % step  # the first row >= lo with row % step == j
+        if first >= hi:
+            continue
+        k = first // step
+        n = len(range(first, hi, step))
+        if k + n >= columns.shape[0]:
+            raise ValueError(f"upsample: {columns.shape[0]} rows at step {step} do not cover row {hi - 1}")
         f = np.float32(j / step)
-        np.multiply(rows[:, :n], 1 - f, out=out[:, j::step])
-        out[:, j::step] += f * rows[:, 1 : n + 1]
+        target = out[first - lo :: step]
+        np.multiply(columns[k : k + n], 1 - f, out=target)
+        target += f * columns[k + 1 : k + 1 + n]
     return out
 
 

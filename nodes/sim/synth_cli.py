@@ -93,7 +93,8 @@ def add_bench_args(p: argparse.ArgumentParser) -> None:
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    """Render ``--n`` CWFID-like 1296x966 RGB+NIR frames; median wall and CPU time per frame."""
+    """Render ``--n`` CWFID-like 1296x966 RGB+NIR frames (new scenes, then the same frames of the now
+    known field); median wall and CPU time per frame."""
     config = SynthConfig()
     render_sample(config, args.seed, 10_000)  # warm-up (imports, caches)
     wall, cpu, veg = [], [], []
@@ -103,9 +104,18 @@ def run_bench(args: argparse.Namespace) -> int:
         wall.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
         veg.append(float((img.labels > 0).mean()))
+    # the same frames again: a simulator re-rendering a known field has its plant geometry cached
+    known_wall, known_cpu = [], []
+    for i in range(args.n):
+        t0, c0 = time.perf_counter(), time.process_time()
+        render_sample(config, args.seed, i)
+        known_wall.append(time.perf_counter() - t0)
+        known_cpu.append(time.process_time() - c0)
     result = {"images": args.n, "width": config.width, "height": config.height,
               "ms_per_image_p50": round(1000 * float(np.median(wall)), 1),
               "cpu_ms_per_image_p50": round(1000 * float(np.median(cpu)), 1),
+              "known_field_ms_per_image_p50": round(1000 * float(np.median(known_wall)), 1),
+              "known_field_cpu_ms_per_image_p50": round(1000 * float(np.median(known_cpu)), 1),
               "vegetation_share_p50": round(float(np.median(veg)), 4),
               "load_avg_1m": round(os.getloadavg()[0], 2), "cores": os.cpu_count()}
     if args.json:

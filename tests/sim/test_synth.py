@@ -151,6 +151,7 @@ def test_bench_render_prints_one_json_line(capsys) -> None:
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert result["images"] == 1 and result["width"] == 1296 and result["height"] == 966
     assert result["ms_per_image_p50"] > 0 and result["cpu_ms_per_image_p50"] > 0
+    assert result["known_field_ms_per_image_p50"] > 0 and result["known_field_cpu_ms_per_image_p50"] > 0
     assert 0.0 < result["vegetation_share_p50"] < 0.5
 
 
