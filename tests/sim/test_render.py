@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from nodes.sim.plants import PlantInstance
+from nodes.sim.plants import SPECIES, PlantInstance
 from nodes.sim.render import (
     CameraIntrinsics,
     CameraResponse,
@@ -235,3 +237,18 @@ def test_ortho_rows_run_along_minus_y_and_heights_are_metres() -> None:
 def test_ortho_bad_input_raises(rect: tuple, res: float) -> None:
     with pytest.raises(ValueError, match="render_ortho"):
         render_ortho([], rect, res)
+
+
+TINY = CameraIntrinsics(96, 72, 2150.03686 / 13.5, 2150.03686 / 13.5, 48.0, 36.0)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(0.05, 3.0), st.floats(-10, 10),
+       st.sampled_from(sorted(SPECIES)), st.floats(0.0, 1.0), st.integers(0, 2**31 - 1))
+def test_any_valid_pose_and_plant_renders_consistent_labels(x: float, y: float, z: float, yaw: float,
+                                                            species: str, growth: float, seed: int) -> None:
+    plant = PlantInstance(species, 0.0, 0.0, growth, 0.3, seed, SPECIES[species].is_crop)
+    img = render_camera([plant], (x, y, z, yaw), TINY, response=CLEAN)
+    assert img.rgb.shape == (72, 96, 3) and img.labels.shape == (72, 96)
+    assert set(np.unique(img.labels)) <= {0, 1 if plant.is_crop else 2}
+    assert np.all(img.canopy_height[img.labels == 0] == 0.0)
