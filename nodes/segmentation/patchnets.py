@@ -45,18 +45,20 @@ class PatchNet(nn.Module):
         self.lrn = nn.LocalResponseNorm(5)
         self.stride = 1
         size = patch
-        for layer in layers:
+        self.head_start, self.head_size = 0, patch   # the FC part: layers after the last pool
+        for i, layer in enumerate(layers):
             if isinstance(layer, nn.Conv2d):
                 size -= layer.kernel_size[0] - 1
             elif isinstance(layer, Pool):
                 size = (size - layer.kernel) // layer.stride + 1
                 self.stride *= layer.stride
+                self.head_start, self.head_size = i + 1, size
         if size != 1:
             raise ValueError(f"layers reduce a {patch}x{patch} patch to {size}x{size}, not 1x1")
 
-    def _run(self, x: torch.Tensor, dilate: bool, stop: int | None = None) -> torch.Tensor:
+    def _run(self, x: torch.Tensor, dilate: bool, stop: int | None = None, start: int = 0) -> torch.Tensor:
         dilation = 1
-        for layer in self.layers[:stop]:
+        for layer in self.layers[start:stop]:
             if isinstance(layer, nn.Conv2d):
                 x = F.conv2d(x, layer.weight, layer.bias, dilation=dilation)
             elif isinstance(layer, Pool):
@@ -82,6 +84,14 @@ class PatchNet(nn.Module):
     def dense(self, x: torch.Tensor) -> torch.Tensor:
         """Logits for every patch: output (i, j) is the patch with top-left corner (i, j)."""
         return self._run(x, dilate=True)
+
+    def grid_at(self, x: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor) -> torch.Tensor:
+        """Logits N x classes of the ``grid`` cells (rows[k], cols[k]) only: the convolution
+        trunk runs on the whole image, the FC head only on the requested cells."""
+        trunk = self._run(x, dilate=False, stop=self.head_start)[0]
+        k = torch.arange(self.head_size)
+        windows = trunk[:, (rows[:, None] + k)[:, :, None], (cols[:, None] + k)[:, None, :]]
+        return self._run(windows.permute(1, 0, 2, 3), dilate=False, start=self.head_start)[:, :, 0, 0]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Training forward pass on patches (same as ``patch``)."""

@@ -136,19 +136,29 @@ class BlobSegmenter:
         logits = self.snet.dense(F.pad(x, (half,) * 4, mode="replicate"))
         return candidates & (logits[0, 1] > logits[0, 0]).numpy()
 
-    def cnet_probs(self, image: np.ndarray, shape: tuple[int, int]) -> torch.Tensor:
+    def cnet_probs(self, image: np.ndarray, shape: tuple[int, int], near: np.ndarray | None = None) -> torch.Tensor:
         """cNet class probabilities on its grid (every pixel in ``dense`` mode), bilinearly
-        resampled to ``shape``: 1 x 3 x h x w."""
+        resampled to ``shape``: 1 x 3 x h x w.
+
+        With ``near`` (an h x w mask) the FC head runs only on the grid cells that the
+        bilinear resampling reads for the pixels of ``near`` (their values are exact, the
+        others read as soil): the thesis' "classify only the vegetation", at a fraction of the cost.
+        """
         p = self.params
         x = _pool(to_tensor(image), p.cnet_factor)
         half = self.cnet.patch_size // 2
         s = 1 if self.mode == "dense" else self.cnet.stride
         x = F.pad(x, (half, half + s, half, half + s), mode="replicate")
-        probs = torch.softmax(self.cnet.dense(x) if self.mode == "dense" else self.cnet.grid(x), dim=1)
+        ratio = p.snet_factor / p.cnet_factor
+        if self.mode == "dense":
+            probs = torch.softmax(self.cnet.dense(x), dim=1)
+        elif near is None:
+            probs = torch.softmax(self.cnet.grid(x), dim=1)
+        else:
+            probs = self._sparse_grid(x, near, ratio, s)
         # cell i is centred on pixel i*s of the 1/cnet_factor image; map the centres of
         # the 1/snet_factor pixels into grid coordinates and sample bilinearly
         gh, gw = probs.shape[-2:]
-        ratio = p.snet_factor / p.cnet_factor
 
         def axis(n: int, cells: int) -> torch.Tensor:
             g = ((torch.arange(n, dtype=torch.float32) + 0.5) * ratio - 0.5) / s
@@ -158,6 +168,28 @@ class BlobSegmenter:
         grid = torch.stack([gx, gy], dim=-1)[None]
         return F.grid_sample(probs, grid, mode="bilinear", padding_mode="border", align_corners=True)
 
+    def _sparse_grid(self, x: torch.Tensor, near: np.ndarray, ratio: float, s: int) -> torch.Tensor:
+        """Grid probabilities with the FC head evaluated only on the cells around ``near``."""
+        height, width = x.shape[-2:]
+        span = self.cnet.patch_size - 1
+        gh, gw = (height - span - 1) // s + 1, (width - span - 1) // s + 1
+        probs = torch.zeros(1, 3, gh, gw)
+        probs[0, 0] = 1.0
+        ys, xs = np.nonzero(near)
+        if ys.size == 0:
+            return probs
+        def neighbours(coords: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+            lo = np.clip(np.floor(((coords + 0.5) * ratio - 0.5) / s).astype(int), 0, n - 1)
+            return lo, np.minimum(lo + 1, n - 1)
+
+        cells = np.zeros((gh, gw), bool)
+        for a in neighbours(ys, gh):
+            for b in neighbours(xs, gw):
+                cells[a, b] = True
+        rows, cols = (torch.from_numpy(v) for v in np.nonzero(cells))
+        probs[0, :, rows, cols] = torch.softmax(self.cnet.grid_at(x, rows, cols), dim=1).T
+        return probs
+
     @torch.inference_mode()
     def segment(self, image: np.ndarray) -> Segmentation:
         """Labels and scores of one H x W x C uint8 image."""
@@ -165,7 +197,7 @@ class BlobSegmenter:
         p = self.params
         x = _pool(to_tensor(image), p.snet_factor)
         veg = self.vegetation(image, x)
-        probs = self.cnet_probs(image, veg.shape)[0].numpy()
+        probs = self.cnet_probs(image, veg.shape, veg if self.mode == "blob" else None)[0].numpy()
         if self.mode in ("grid", "dense"):
             labels = np.where(veg, probs.argmax(axis=0), 0).astype(np.uint8)
             score = np.where(labels > 0, probs.max(axis=0), 0).astype(np.float32)

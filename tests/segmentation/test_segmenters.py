@@ -45,3 +45,27 @@ def test_save_load_round_trip(tmp_path):
         np.testing.assert_array_equal(again.segment(_image()).labels, model.segment(_image()).labels)
     assert load(tmp_path / "p.pt").ndvi_gate == 0.25
     assert load(tmp_path / "b.pt").params.ndvi_threshold == 0.15
+
+
+def test_sparse_cnet_equals_full_grid_on_vegetation():
+    torch.manual_seed(2)
+    seg = BlobSegmenter(snet(2), cnet(2), "rnir", BlobParams(), "blob")
+    image = _image(130, 150)
+    near = np.zeros((65, 75), bool)
+    near[10:20, 15:40] = True
+    near[60, 3] = True
+    with torch.no_grad():
+        full = seg.cnet_probs(image, near.shape)[0].numpy()
+        sparse = seg.cnet_probs(image, near.shape, near)[0].numpy()
+    np.testing.assert_allclose(sparse[:, near], full[:, near], atol=1e-5)
+    assert np.abs(sparse[:, ~near] - full[:, ~near]).max() > 1e-3   # elsewhere it really was skipped
+
+
+def test_grid_at_equals_grid():
+    torch.manual_seed(3)
+    net = cnet(2).eval()
+    x = torch.rand(1, 2, 61 + 4 * 6, 61 + 4 * 9)
+    with torch.no_grad():
+        grid = net.grid(x)[0]
+        rows, cols = torch.tensor([0, 3, 6, 2]), torch.tensor([0, 9, 1, 5])
+        torch.testing.assert_close(net.grid_at(x, rows, cols), grid[:, rows, cols].T, atol=1e-5, rtol=1e-4)
