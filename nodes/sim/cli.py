@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from agrigraph.cli import Commands, print_json
+from nodes.sim.sensors import noise_statistics
 from nodes.sim.ugv_sim import UgvSimConfig, gps_error_stats, write_recording
 
 
@@ -57,9 +58,29 @@ def run_stats(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_noise_args(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``sim ugv-noise``."""
+    parser.add_argument("--hours", type=float, default=3.0, help="simulated hours per sensor")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", action="store_true", help="print the statistics as one JSON line")
+
+
+def run_noise(args: argparse.Namespace) -> int:
+    """Print the measured long-run noise statistics of the default sensor models."""
+    stats = noise_statistics(args.hours, args.seed)
+    if args.json:
+        print_json(stats)
+    else:
+        for key, value in stats.items():
+            print(f"{key:24s} {value:.4f}")
+    return 0
+
+
 def register(commands: Commands) -> None:
-    """Add ``sim ugv`` and ``sim ugv-stats``."""
+    """Add ``sim ugv``, ``sim ugv-stats`` and ``sim ugv-noise``."""
     commands.add("sim ugv", run_ugv, configure=add_ugv_args,
                  help="simulate the ground robot over the field and record a localization dataset")
     commands.add("sim ugv-stats", run_stats, configure=add_stats_args,
                  help="raw GNSS error of a recording against its ground truth")
+    commands.add("sim ugv-noise", run_noise, configure=add_noise_args,
+                 help="long-run RMSE of the default GNSS (RTK, PPP) and IMU models")

@@ -443,3 +443,37 @@ class SensorSuite:
         """Sample rate of each sensor."""
         c = self.config
         return {"gnss": c.gnss.rate_hz, "wheel": c.wheel.rate_hz, "vo": c.vo.rate_hz, "imu": c.imu.rate_hz}
+
+
+# ----------------------------------------------------------------------------- long-run statistics
+
+def gnss_error_run(config: GnssConfig, duration_s: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(errors (N, 3) of the fixes against the true antenna, NavSatStatus (N,)) over a long drive."""
+    receiver = GnssReceiver(config, np.random.default_rng(seed))
+    n = int(duration_s * config.rate_hz)
+    err, status = np.empty((n, 3)), np.empty(n, int)
+    for k in range(n):
+        fix = receiver.measure(RoverState(t=k / config.rate_hz, x=0.01 * k, yaw=0.3, pitch=0.05))
+        err[k], status[k] = fix.position - fix.truth, fix.status
+    return err, status
+
+
+def noise_statistics(hours: float = 3.0, seed: int = 0) -> dict[str, float]:
+    """Measured raw GNSS RMSE (RTK, PPP) and IMU tilt RMSE of the default models over ``hours``."""
+    out: dict[str, float] = {}
+    for mode, offset in (("rtk", 0), ("ppp", 1)):
+        config = GnssConfig(mode=mode, rate_hz=1.0)
+        err, status = gnss_error_run(config, hours * 3600, seed + offset)
+        out[f"{mode}_expected_m"] = config.expected_rmse_3d_m
+        out[f"{mode}_rmse_m"] = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+        out[f"{mode}_rmse_h_m"] = float(np.sqrt(np.mean(np.sum(err[:, :2] ** 2, axis=1))))
+        out[f"{mode}_rmse_v_m"] = float(np.sqrt(np.mean(err[:, 2] ** 2)))
+        if mode == "rtk":
+            out["rtk_fixed_share"] = float(np.mean(status == STATUS_GBAS_FIX))
+    imu_config = ImuConfig(rate_hz=1.0)
+    imu = ImuModel(imu_config, np.random.default_rng(seed + 2))
+    samples = [imu.measure(RoverState(t=float(k), roll=0.05, pitch=-0.08, yaw=0.5)) for k in range(int(hours * 3600))]
+    tilt = np.array([[s.roll - s.true_roll, s.pitch - s.true_pitch] for s in samples])
+    out["imu_tilt_expected_deg"] = float(np.degrees(np.hypot(imu_config.tilt_noise_rad, imu_config.tilt_bias_rad)))
+    out["imu_tilt_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(tilt**2))))
+    return out

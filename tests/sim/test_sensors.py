@@ -22,6 +22,7 @@ from nodes.sim.sensors import (
     WheelOdometryConfig,
     antenna_position,
     gauss_markov_step,
+    gnss_error_run,
 )
 
 
@@ -30,13 +31,8 @@ def rng(seed: int = 0) -> np.random.Generator:
 
 
 def gnss_errors(config: GnssConfig, hours: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    receiver = GnssReceiver(config, rng(seed))
-    n = int(hours * 3600 * config.rate_hz)
-    err, status, t = np.empty((n, 3)), np.empty(n, int), np.arange(n) / config.rate_hz
-    for k in range(n):
-        fix = receiver.measure(RoverState(t=float(t[k]), x=0.01 * k, yaw=0.3, pitch=0.05))
-        err[k], status[k] = fix.position - fix.truth, fix.status
-    return err, status, t
+    err, status = gnss_error_run(config, hours * 3600, seed)
+    return err, status, np.arange(len(err)) / config.rate_hz
 
 
 def rmse(err: np.ndarray) -> float:
