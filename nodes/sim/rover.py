@@ -135,9 +135,6 @@ class RoverConfig:
         return np.array([[self.wheelbase_m, half], [self.wheelbase_m, -half], [0.0, half], [0.0, -half]])
 
 
-WHEEL_NAMES = ("front_left", "front_right", "rear_left", "rear_right")
-
-
 @dataclass
 class RoverState:
     """Ground-truth state of the rover at time ``t`` (map frame ENU, base_link = rear axle centre)."""

@@ -312,6 +312,9 @@ class UgvSimulation:
 
     def __init__(self, config: UgvSimConfig) -> None:
         self.config = c = config
+        if c.route.turn_radius_m < c.rover.min_turn_radius_m:
+            raise ValueError(f"the pattern's turn radius {c.route.turn_radius_m} m is below the rover's minimum "
+                             f"turning radius {c.rover.min_turn_radius_m:.2f} m")
         self.world = Field(replace(c.world, seed=c.seed))
         self.route = make_pattern(c.pattern, self.world.rows, self.world.row_extent, c.route)
         gnss = replace(c.sensors.gnss, mode=c.gps, outage=outage_window(self.route) if c.outage else None,

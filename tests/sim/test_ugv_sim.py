@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from agrigraph import msgs
 from agrigraph.cli.main import main as cli_main
 from agrigraph.record import McapWriter, read_messages
+from nodes.sim.patterns import PatternConfig
 from nodes.sim.ugv_sim import EXTRINSICS, START_NS, TOPIC_TYPES, UgvSimConfig, UgvSimulation, outage_window
 
 CONTRACT = {  # docs/contracts.md, "Topic contract (UGV)"
@@ -120,6 +121,8 @@ def test_outage_window_spans_more_than_one_row() -> None:
         UgvSimulation(UgvSimConfig(outage=True, lidar=False, duration_s=30.0))
     with pytest.raises(ValueError, match="needs gps='rtk'"):
         UgvSimConfig(outage=True, gps="ppp")
+    with pytest.raises(ValueError, match="minimum turning radius"):
+        UgvSimulation(UgvSimConfig(lidar=False, route=PatternConfig(turn_radius_m=1.0)))
 
 
 def test_cli_writes_a_recording(recording, capsys: pytest.CaptureFixture[str]) -> None:
