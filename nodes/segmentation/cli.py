@@ -140,7 +140,7 @@ def add_eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default="pixel", help=f"{', '.join(MODEL_NAMES)} or a weights file")
     p.add_argument("--mode", default="blob", choices=("blob", "grid", "dense"),
                    help="for blob models: blob voting, plain cNet grid labels, or cNet on every pixel")
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     _add_selection(p)
 
@@ -173,7 +173,7 @@ def add_vegetation_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=("cwfid", "agrigraph"))
     p.add_argument("--model", default="blob", help="blob model whose sNet is compared")
     p.add_argument("--thresholds", nargs="+", type=float, default=[0.0, 0.1, 0.15, 0.2, 0.25, 0.3])
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--json", action="store_true")
     _add_selection(p)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from agrigraph import Input, Node, Output, msgs
 from nodes.segmentation.channels import check_layout, compose
@@ -28,6 +29,7 @@ class SegmentationParams:
     cy: float = 0.0
     ground_z: float = 0.0         # map height of the ground plane [m]
     map_frame: str = "map"
+    threads: int = 1              # torch CPU threads (one is fastest on a shared CPU)
 
     def __post_init__(self) -> None:
         for name in ("width", "height", "min_area_px"):
@@ -35,6 +37,8 @@ class SegmentationParams:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.max_pending < 1:
             raise ValueError(f"max_pending must be >= 1, got {self.max_pending}")
+        if self.threads < 1:
+            raise ValueError(f"threads must be >= 1, got {self.threads}")
 
 
 class Segmentation(Node):
@@ -48,6 +52,7 @@ class Segmentation(Node):
     detections = Output("agrigraph_msgs/msg/CropWeedDetections")
 
     def setup(self) -> None:
+        torch.set_num_threads(self.params.threads)
         self.model = load(self.params.model)
         bands = check_layout(self.model.layout)
         self.needs_rgb = any(b in bands for b in "rgb")
