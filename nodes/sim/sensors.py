@@ -261,6 +261,7 @@ class VisualOdom:
     delta: np.ndarray         # 4x4 measured motion since the previous frame (in the previous base_link)
     failed: bool              # ground truth: this frame's motion is corrupt (never published)
     step_var: np.ndarray      # variances of (x, y, z, roll, pitch, yaw) of one frame's motion
+    dt: float                 # time since the previous frame (0 for the first)
 
 
 def pose_matrix(state: RoverState) -> np.ndarray:
@@ -323,7 +324,7 @@ class VisualOdometry:
         if self.last_truth is None:
             self.t, self.last_truth = state.t, truth
             zero_var = np.zeros(6)
-            return VisualOdom(state.t, self.pose.copy(), np.eye(4), False, zero_var)
+            return VisualOdom(state.t, self.pose.copy(), np.eye(4), False, zero_var, 0.0)
         dt = _check_dt(state.t - self.t, "VisualOdometry")
         true_delta = np.linalg.inv(self.last_truth) @ truth
         self.t, self.last_truth = state.t, truth
@@ -336,7 +337,7 @@ class VisualOdometry:
             delta = self._corrupt(true_delta)
             self.failure_left_s -= dt
         self.pose = self.pose @ delta
-        return VisualOdom(state.t, self.pose.copy(), delta, failed, var)
+        return VisualOdom(state.t, self.pose.copy(), delta, failed, var, dt)
 
 
 # ----------------------------------------------------------------------------- IMU

@@ -147,8 +147,7 @@ class RoverSensors(Node):
             self.wheel_odom.publish(wheel_odom_message(s.wheel.measure(state), stamp))
         elif name == "vo":
             self.vo_frames += 1
-            self.visual_odom.publish(visual_odom_message(s.vo.measure(state), self.periods["vo"], stamp,
-                                                         self.vo_frames))
+            self.visual_odom.publish(visual_odom_message(s.vo.measure(state), stamp, self.vo_frames))
         elif name == "imu":
             c = s.config.imu
             self.imu.publish(imu_message(s.imu.measure(state), stamp, c.gyro_noise_rad_s**2, c.accel_noise_m_s2**2))

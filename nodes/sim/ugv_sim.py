@@ -187,16 +187,18 @@ def wheel_odom_message(odom: WheelOdom, stamp_ns: int) -> Any:
                     pose=pose, twist=twist)
 
 
-def visual_odom_message(vo: VisualOdom, dt: float, stamp_ns: int, frames: int) -> Any:
+def visual_odom_message(vo: VisualOdom, stamp_ns: int, frames: int) -> Any:
     """6-DoF VO as ``nav_msgs/Odometry`` (vo_odom -> base_link); the covariance grows with the frames."""
     pose = msgs.new("geometry_msgs/msg/PoseWithCovariance", covariance=_cov6(vo.step_var * max(frames, 1)),
                     pose=msgs.new("geometry_msgs/msg/Pose", position=_point_msg(vo.pose[:3, 3]),
                                   orientation=_quat_msg(quaternion_from_matrix(vo.pose[:3, :3]))))
     rot = vo.delta[:3, :3]
     rotvec = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]]) / 2
-    twist = msgs.new("geometry_msgs/msg/TwistWithCovariance", covariance=_cov6(vo.step_var / dt**2),
-                     twist=msgs.new("geometry_msgs/msg/Twist", linear=_vector_msg(vo.delta[:3, 3] / dt),
-                                    angular=_vector_msg(rotvec / dt)))
+    rate = 1.0 / vo.dt if vo.dt > 0 else 0.0      # the first frame has no motion yet
+    twist_var = vo.step_var * rate**2 if vo.dt > 0 else np.full(6, UNKNOWN_VAR)
+    twist = msgs.new("geometry_msgs/msg/TwistWithCovariance", covariance=_cov6(twist_var),
+                     twist=msgs.new("geometry_msgs/msg/Twist", linear=_vector_msg(vo.delta[:3, 3] * rate),
+                                    angular=_vector_msg(rotvec * rate)))
     return msgs.new("nav_msgs/msg/Odometry", header=msgs.header(stamp_ns, "vo_odom"), child_frame_id="base_link",
                     pose=pose, twist=twist)
 
@@ -374,8 +376,7 @@ class UgvSimulation:
             if k % every["vo"] == 0:
                 vo = s.vo.measure(state)
                 vo_frames += 1
-                out.append(("/ugv/visual_odom", visual_odom_message(vo, 1.0 / s.config.vo.rate_hz, stamp,
-                                                                    vo_frames), stamp))
+                out.append(("/ugv/visual_odom", visual_odom_message(vo, stamp, vo_frames), stamp))
             if k % every["imu"] == 0:
                 out.append(("/ugv/imu", imu_message(s.imu.measure(state), stamp, gyro_var, accel_var), stamp))
             if self.lidar is not None and k % every["lidar"] == 0:
