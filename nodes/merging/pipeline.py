@@ -36,8 +36,9 @@ class MergeParams:
     levels: int = 2  # pyramid levels used by the flow
     max_offset_m: float = 5.5  # largest initial translation error searched (bounds the UAV map crop)
     rewarp_offset_m: float = 0.4  # search radius of the second flow pass (cloud re-warped by the first fit)
-    hypothesis_yaws: tuple[float, ...] = (-0.12, 0.0, 0.12)  # pre-warp headings [rad]
-    hypothesis_scales: tuple[float, ...] = (0.8, 1.25)  # pre-warp one-axis scales (x or y)
+    hypothesis_yaws: tuple[float, ...] = (-0.2, -0.1, 0.0, 0.1, 0.2)  # pre-warp headings [rad]
+    hypothesis_scales: tuple[float, ...] = (0.75, 0.87, 1.15, 1.3, 1.45)  # pre-warp one-axis scales (x or y)
+    hypotheses_kept: int = 3  # best coarse hypotheses given a full first flow pass
     alpha: float = 1.0  # weight of the visual cost
     beta: float = 0.5  # weight of the geometric cost
     vote_step_m: float = 0.25  # t_f
@@ -175,9 +176,9 @@ def register_clouds(uav_xyz: np.ndarray, uav_rgb: np.ndarray | None, ugv_xyz: np
     uav_grid = grid_map(uav_xyz, uav_rgb, params)
     dst = descriptor_pyramid(uav_grid, params)
     timings["uav_map"] = time.perf_counter() - t0
-    prewarp = _best_hypothesis(grid_map(ugv0, ugv_rgb, params), dst[-1], params)
+    ranked = _ranked_hypotheses(grid_map(ugv0, ugv_rgb, params), dst[-1], params)
     timings["hypotheses"] = time.perf_counter() - t0 - sum(timings.values())
-    fit, _ = _flow_fit(ugv0, ugv_rgb, prewarp, uav_grid, uav_xyz, dst, None, params, rng)
+    fit = _first_pass(ugv0, ugv_rgb, ranked[: params.hypotheses_kept], uav_grid, uav_xyz, dst, params, rng)
     fit, (src_pts, dst_pts) = _flow_fit(ugv0, ugv_rgb, fit, uav_grid, uav_xyz, dst, params.rewarp_offset_m,
                                         params, rng)
     timings["flow_voting_fit"] = time.perf_counter() - t0 - sum(timings.values())
@@ -202,31 +203,48 @@ def hypotheses(params: MergeParams) -> list[np.ndarray]:
     return out
 
 
-def _best_hypothesis(ugv_grid: GridMap, dst_top: DescriptorLevel, params: MergeParams) -> np.ndarray:
-    """The pre-warp (4x4, about the UGV grid centre) whose top-level flow has the largest coherent vote.
+def _ranked_hypotheses(ugv_grid: GridMap, dst_top: DescriptorLevel, params: MergeParams) -> list[np.ndarray]:
+    """The pre-warps (4x4, about the UGV grid centre), best first by the coherent vote of a coarse flow.
 
-    Each hypothesis warps the coarsest UGV grid, describes it (DAISY only: a cheap coarse look)
-    and matches every other cell exhaustively against every other UAV cell; flow voting counts how
-    many cells agree on one displacement.
+    Each hypothesis warps the coarsest UGV grid, describes it (DAISY only: a cheap coarse look) and
+    matches every cell exhaustively against the UAV cells of every other row and column; flow
+    voting counts how many cells agree on one displacement.
     """
     top = ugv_grid
     for _ in range(params.finest_level + params.levels - 1):
         top = top.pooled()
     h, w = top.shape
     centre = np.array([top.x0 + 0.5 * (w - 1) * top.cell, top.y0 + 0.5 * (h - 1) * top.cell])
-    best, best_votes = np.eye(2), -1
+    scored = []
     for linear in hypotheses(params):
         warped = top.warped(linear, centre)
         level = _describe(warped, params, np.zeros((*warped.shape, 1), dtype=np.float32))
-        flow, cost = exhaustive_flow(level, dst_top, params.alpha, 0.0, stride=2)
+        flow, cost = exhaustive_flow(level, dst_top, params.alpha, 0.0, dst_stride=2)
         ok = cost < BAD_COST
         votes = int(vote_flow(flow[ok], params.vote_step_m).sum()) if ok.any() else 0
-        if votes > best_votes:
-            best, best_votes = linear, votes
-    out = np.eye(4)
-    out[:2, :2] = best
-    out[:2, 3] = centre - best @ centre
-    return out
+        out = np.eye(4)
+        out[:2, :2] = linear
+        out[:2, 3] = centre - linear @ centre
+        scored.append((votes, len(scored), out))
+    return [m for _, _, m in sorted(scored, key=lambda t: (-t[0], t[1]))]
+
+
+def _first_pass(ugv0: np.ndarray, ugv_rgb: np.ndarray, prewarps: list[np.ndarray], uav_grid: GridMap,
+                uav_xyz: np.ndarray, dst: list[DescriptorLevel], params: MergeParams,
+                rng: np.random.Generator) -> np.ndarray:
+    """The full-resolution flow fit of each kept pre-warp; the one most matches agree with wins."""
+    best, best_support = None, -1
+    for prewarp in prewarps:
+        try:
+            fit, (src, dst_pts) = _flow_fit(ugv0, ugv_rgb, prewarp, uav_grid, uav_xyz, dst, None, params, rng)
+        except RegistrationError:
+            continue
+        support = int((np.linalg.norm(apply(fit, src) - dst_pts, axis=1) < params.inlier_m).sum())
+        if support > best_support:
+            best, best_support = fit, support
+    if best is None:
+        raise RegistrationError("no pre-warp hypothesis gave a coherent flow")
+    return best
 
 
 def _flow_fit(ugv0: np.ndarray, ugv_rgb: np.ndarray, guess: np.ndarray, uav_grid: GridMap, uav_xyz: np.ndarray,
