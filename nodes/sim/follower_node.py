@@ -34,10 +34,16 @@ class FollowerParams:
     max_steer_rad: float = 0.5
     rate_hz: float = 20.0
     pose_timeout_s: float = 0.5
+    # Alignment drive: before the first pose arrives, drive straight at this speed for at most
+    # startup_max_s (the localization initializes its heading from the GNSS track of the first metres).
+    startup_speed_m_s: float = 0.0
+    startup_max_s: float = 15.0
 
     def __post_init__(self) -> None:
         if self.pattern.upper() not in ("A", "B"):
             raise ValueError(f"pattern must be 'A' or 'B', got {self.pattern!r}")
+        if not 0.0 <= self.startup_speed_m_s <= 1.0:
+            raise ValueError(f"startup_speed_m_s must be in [0, 1], got {self.startup_speed_m_s!r}")
         if not (self.rate_hz > 0 and self.pose_timeout_s > 0):
             raise ValueError(f"rate_hz and pose_timeout_s must be > 0, got {self.rate_hz!r}, {self.pose_timeout_s!r}")
 
@@ -60,6 +66,7 @@ class RowFollower(Node):
                                                          max_steer_rad=p.max_steer_rad))
         self.last: tuple[int, float, float, float] | None = None     # (stamp ns, x, y, yaw)
         self._announced_done = False
+        self._started_ns: int | None = None
 
     def on_pose(self, msg: Any) -> None:
         """Keep the newest finite pose."""
@@ -77,6 +84,10 @@ class RowFollower(Node):
         speed = yaw_rate = 0.0
         if self.last is None:
             self.count("no_pose")
+            if self._started_ns is None:
+                self._started_ns = now
+            if now - self._started_ns <= self.params.startup_max_s * 1e9:
+                speed = self.params.startup_speed_m_s
         elif now - self.last[0] > self.params.pose_timeout_s * 1e9:
             self.count("stale_pose")
         else:

@@ -142,3 +142,15 @@ def test_follower_node_survives_arbitrary_poses(poses: list[tuple[float, float, 
     counters = h.status()["counters"]
     assert counters["handler_errors"] == 0
     assert all(np.isfinite(m.twist.linear.x) and np.isfinite(m.twist.angular.z) for m in h.outputs["cmd_vel"])
+
+
+def test_follower_node_alignment_drive_before_the_first_pose() -> None:
+    from agrigraph.testing import NodeHarness
+    from nodes.sim.follower_node import RowFollower
+
+    h = NodeHarness(RowFollower, {"startup_speed_m_s": 0.3, "startup_max_s": 1.0, "rate_hz": 10.0})
+    h.advance(2.0)
+    speeds = [m.twist.linear.x for m in h.outputs["cmd_vel"]]
+    assert speeds[:10] == [0.3] * 10            # straight ahead while no pose ever came
+    assert set(speeds[11:]) == {0.0}            # then it gives up and holds still
+    assert all(m.twist.angular.z == 0.0 for m in h.outputs["cmd_vel"])

@@ -190,3 +190,17 @@ def test_fractal_noise_bad_input() -> None:
 def test_fractal_noise_any_finite_point_is_in_range(x: float, y: float, seed: int) -> None:
     v = fractal_noise(x, y, seed=seed, scale=0.7, octaves=3)
     assert v.shape == () and -1.0 <= float(v) <= 1.0
+
+
+def test_every_field_crop_layout_has_a_plant_model() -> None:
+    from nodes.sim.field import SPECIES as FIELD_SPECIES
+    from nodes.sim.field import Field, FieldConfig
+    from nodes.sim.plants import SPECIES
+    from nodes.sim.render import render_ortho
+
+    assert set(FIELD_SPECIES) <= set(SPECIES)
+    for crop in ("soybean", "wheat"):
+        plants = Field(FieldConfig(seed=1, crop=crop, weed_density_per_m2=0.0)).plants_in(10, 12, 0, 2)
+        _, _, labels, height = render_ortho(plants, (10, 12, 0, 2), 0.01, soil_seed=1)
+        assert 0.02 < (labels == 1).mean() < 0.5 and (labels == 2).sum() == 0
+        assert height.max() > 0
