@@ -3,8 +3,8 @@
 Poses are ``gtsam.Pose3`` of ``base_link`` in ``map``; the tangent order is gtsam's
 (rx, ry, rz, tx, ty, tz) in the body frame. The two altitude cues (DEM, MRF) are scalar
 functions of the world z; they are linearized at the current estimate into a
-``JacobianFactor`` held by a ``LinearContainerFactor`` (C++ evaluation, refreshed by
-:func:`relinearize` between batch passes) instead of a Python ``CustomFactor``.
+``JacobianFactor`` held by a ``LinearContainerFactor`` (C++ evaluation; the batch rebuilds them
+at the online estimate) instead of a Python ``CustomFactor``.
 """
 
 from __future__ import annotations

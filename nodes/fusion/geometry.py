@@ -35,13 +35,3 @@ def quat_of(r: gtsam.Rot3) -> np.ndarray:
     """ROS quaternion (x, y, z, w) of a gtsam rotation."""
     q = r.toQuaternion()
     return np.array([q.x(), q.y(), q.z(), q.w()])
-
-
-def planar_pose(x: float, y: float, yaw: float) -> gtsam.Pose3:
-    """A Pose3 in the plane z = 0 with only a yaw rotation."""
-    return gtsam.Pose3(gtsam.Rot3.Yaw(yaw), np.array([x, y, 0.0]))
-
-
-def finite(*arrays: object) -> bool:
-    """True when every value of every array is finite."""
-    return all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays)

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from nodes.fusion.geometry import quat_slerp
-
 
 def bracket(times: np.ndarray, t: float, max_gap_s: float) -> tuple[int, float] | None:
     """Index ``i`` and weight ``w`` so that ``t`` lies between samples ``i`` and ``i+1`` at fraction ``w``.
@@ -24,28 +22,6 @@ def bracket(times: np.ndarray, t: float, max_gap_s: float) -> tuple[int, float] 
     if gap > max_gap_s:
         return None
     return i, float((t - times[i]) / gap) if gap > 0 else 0.0
-
-
-def lerp(values: np.ndarray, i: int, w: float) -> np.ndarray:
-    """Linear interpolation between rows ``i`` and ``i+1`` of ``values``."""
-    if w == 0.0 or len(values) == 1:
-        return np.array(values[i], dtype=float)
-    return (1.0 - w) * values[i] + w * values[i + 1]
-
-
-def lerp_angle(angles: np.ndarray, i: int, w: float) -> float:
-    """Interpolation of an angle through the shortest way."""
-    if w == 0.0 or len(angles) == 1:
-        return float(angles[i])
-    d = np.arctan2(np.sin(angles[i + 1] - angles[i]), np.cos(angles[i + 1] - angles[i]))
-    return float(angles[i] + w * d)
-
-
-def slerp(quats: np.ndarray, i: int, w: float) -> np.ndarray:
-    """Spherical interpolation between quaternions ``i`` and ``i+1`` (x, y, z, w order)."""
-    if w == 0.0 or len(quats) == 1:
-        return np.array(quats[i], dtype=float)
-    return quat_slerp(quats[i], quats[i + 1], w)
 
 
 class DistanceTrigger:
