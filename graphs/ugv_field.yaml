@@ -22,13 +22,14 @@ nodes:
 
   - id: sensors                      # GNSS, visual odometry, IMU, LiDAR sampled from the true pose
     module: nodes.sim.sensors_node
-    params: {seed: 0, field_seed: 0, gps: rtk, lidar: true, lidar_hz: 0.5}
+    params: {seed: 0, field_seed: 0, gps: rtk, lidar: true, lidar_hz: 0.2}
     inputs: {ground_truth: /ugv/ground_truth}
     outputs: {gps_fix: /ugv/gps/fix, wheel_odom: /ugv/sim/wheel_odom, visual_odom: /ugv/visual_odom,
               imu: /ugv/imu, lidar_points: /ugv/lidar/points, tf_static: /tf_static}
 
   - id: localization                 # multi-cue pose graph, sliding window
     module: nodes.fusion.node
+    params: {cues: "gps,wo,vo,imu,amm,dem,mrf", latency_s: 1.5}
     inputs: {gps: /ugv/gps/fix, wheel_odom: /ugv/wheel_odom, visual_odom: /ugv/visual_odom, imu: /ugv/imu,
              lidar: /ugv/lidar/points, tf_static: /tf_static, dem: /field/dem, datum: /map/datum}
     outputs: {pose: /ugv/pose, path: /ugv/path, map_cloud: /ugv/map/points}
@@ -36,7 +37,7 @@ nodes:
 
   - id: follower                     # pure pursuit along the rows on the pose estimate
     module: nodes.sim.follower_node
-    params: {pattern: A, field_seed: 0, speed_m_s: 0.6}
+    params: {pattern: A, field_seed: 0, speed_m_s: 0.6, pose_timeout_s: 1.0, startup_speed_m_s: 0.4}
     inputs: {pose: /ugv/pose}
     outputs: {cmd_vel: /ugv/cmd_vel}
 

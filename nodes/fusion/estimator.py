@@ -77,6 +77,14 @@ def align_2d(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray]:
     return yaw, cd - np.array([[c, -s], [s, c]]) @ cs
 
 
+def planar_delta(wo_from: np.ndarray, wo_to: np.ndarray) -> gtsam.Pose3:
+    """Relative planar motion between two wheel-odometry poses (x, y, yaw), in the first one's frame."""
+    c, s = np.cos(wo_from[2]), np.sin(wo_from[2])
+    dxy = wo_to[:2] - wo_from[:2]
+    return gtsam.Pose3(gtsam.Rot3.Yaw(_wrap(wo_to[2] - wo_from[2])),
+                       np.array([c * dxy[0] + s * dxy[1], -s * dxy[0] + c * dxy[1], 0.0]))
+
+
 def _wrap(a: float) -> float:
     return float(np.arctan2(np.sin(a), np.cos(a)))
 
@@ -322,10 +330,15 @@ class MultiCueEstimator:
 
     @staticmethod
     def _wo_delta(prev: NodeData, nd: NodeData) -> gtsam.Pose3:
-        c, s = np.cos(prev.wo[2]), np.sin(prev.wo[2])
-        dxy = nd.wo[:2] - prev.wo[:2]
-        return gtsam.Pose3(gtsam.Rot3.Yaw(_wrap(nd.wo[2] - prev.wo[2])),
-                           np.array([c * dxy[0] + s * dxy[1], -s * dxy[0] + c * dxy[1], 0.0]))
+        return planar_delta(prev.wo, nd.wo)
+
+    def predict(self, wo: np.ndarray) -> gtsam.Pose3 | None:
+        """The newest node's estimate carried forward by wheel odometry to ``wo`` = (x, y, yaw) in the
+        odometry frame: the pose a controller needs between graph nodes. None before initialization."""
+        if not self.nodes:
+            return None
+        last = self.nodes[-1]
+        return self.pose(last.k).compose(planar_delta(last.wo, np.asarray(wo, dtype=float)))
 
     def _guess_or_estimate(self, k: int, guesses: dict[int, gtsam.Pose3]) -> gtsam.Pose3:
         return guesses[k] if k in guesses else self.pose(k)

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from agrigraph import Input, Node, Output, msgs
+from nodes.fusion import convert
 from nodes.fusion.estimator import MultiCueEstimator
 from nodes.fusion.feeder import Feeder
 from nodes.fusion.geometry import quat_of
@@ -20,12 +21,15 @@ from nodes.sim.ugv_sim import pointcloud_message
 class FusionNodeParams(FusionParams):
     """Estimator parameters plus publishing options."""
 
+    pose_rate: str = "odometry"     # /ugv/pose at every wheel-odometry message ("odometry") or per graph node
     map_voxel_m: float = 0.05       # voxel size of the accumulated LiDAR map
     map_every_nodes: int = 20       # publish the map cloud every this many nodes
     path_every_nodes: int = 10      # publish the path every this many nodes
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.pose_rate not in ("odometry", "nodes"):
+            raise ValueError(f"pose_rate must be 'odometry' or 'nodes', got {self.pose_rate!r}")
         if not self.map_voxel_m > 0:
             raise ValueError(f"map_voxel_m must be > 0, got {self.map_voxel_m!r}")
         for name in ("map_every_nodes", "path_every_nodes"):
@@ -67,6 +71,7 @@ class MultiCueLocalization(Node):
         self.feeder = Feeder(self.estimator)
         self.map = VoxelMap(self.params.map_voxel_m)
         self._synced: dict[str, int] = {}
+        self._cov = np.eye(6)
 
     def _use(self, kind: str, msg: Any) -> None:
         new = self.feeder.feed(kind, msg)
@@ -82,6 +87,12 @@ class MultiCueLocalization(Node):
 
     def on_wheel_odom(self, msg: Any) -> None:
         self._use("wheel_odom", msg)
+        if self.params.pose_rate == "odometry" and self.estimator.initialized:
+            try:
+                t, x, y, yaw = convert.wheel_odom(msg)
+            except convert.BadInput:
+                return  # counted by the feeder
+            self._publish_pose(round(t * 1e9), self.estimator.predict(np.array([x, y, yaw])))
 
     def on_visual_odom(self, msg: Any) -> None:
         self._use("visual_odom", msg)
@@ -101,14 +112,18 @@ class MultiCueLocalization(Node):
     def on_datum(self, msg: Any) -> None:
         self._use("datum", msg)
 
+    def _publish_pose(self, stamp: int, pose: Any) -> None:
+        self.pose.publish(msgs.new(
+            "geometry_msgs/msg/PoseWithCovarianceStamped", header=msgs.header(stamp, "map"),
+            pose=msgs.new("geometry_msgs/msg/PoseWithCovariance", pose=_pose_msg(pose), covariance=self._cov.ravel())))
+
     def _publish(self, new: list[int]) -> None:
         est = self.estimator
         t, pose = est.latest()
         stamp = round(t * 1e9)
-        cov = ros_covariance(est.latest_covariance())
-        self.pose.publish(msgs.new(
-            "geometry_msgs/msg/PoseWithCovarianceStamped", header=msgs.header(stamp, "map"),
-            pose=msgs.new("geometry_msgs/msg/PoseWithCovariance", pose=_pose_msg(pose), covariance=cov.ravel())))
+        self._cov = ros_covariance(est.latest_covariance())
+        if self.params.pose_rate == "nodes":
+            self._publish_pose(stamp, pose)
         for k in new:
             scan = est.nodes[k].scan
             if scan is not None:

@@ -48,7 +48,10 @@ def test_node_publishes_accurate_pose_and_path(short_recording: Path) -> None:
     cov = np.asarray(poses[-1].pose.covariance).reshape(6, 6)
     assert np.all(np.diag(cov) > 0) and np.allclose(cov, cov.T, atol=1e-9)
     assert poses[-1].header.frame_id == "map"
-    assert len(paths[-1].poses) >= len(poses) - 5
+    nodes = len(h.node.estimator.nodes)
+    assert len(paths[-1].poses) >= nodes - 5
+    assert len(poses) > 3 * nodes  # pose_rate "odometry": one pose per wheel-odometry message once initialized
+    assert np.all(np.diff(stamps) >= 0)
     counters = h.status()["counters"]
     assert counters["gps_nonfinite"] > 0
     assert counters["gps_unknown_covariance"] > 0
