@@ -10,7 +10,6 @@ import sys
 import threading
 import time
 from collections import deque
-from pathlib import Path
 from typing import Any
 
 import yaml
@@ -288,17 +287,6 @@ def _bench_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--large", type=int, default=300, help="samples of the 1 MB and 5 MB payloads")
 
 
-def demo(args: argparse.Namespace) -> int:
-    from agrigraph.demo import run_demo
-
-    return run_demo(Path(args.output), duration_s=args.duration)
-
-
-def _demo_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("-o", "--output", default="demo.mcap", help="where to write the recording")
-    parser.add_argument("--duration", type=float, default=10.0, metavar="S")
-
-
 def register(commands: Commands) -> None:
     """Add the runtime commands."""
     commands.add("graph check", graph_check, configure=lambda p: p.add_argument("file"),
@@ -315,4 +303,3 @@ def register(commands: Commands) -> None:
     commands.add("hz", hz, configure=_hz_args, help="measure the rate of a topic")
     commands.add("bench bus", bench_bus, configure=_bench_args,
                  help="latency/throughput of the typed bus vs raw Zenoh, two processes")
-    commands.add("demo", demo, configure=_demo_args, help="the main job: run the default scenario end to end")

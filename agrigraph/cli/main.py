@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "nodes.sim.cli",
     "drivers.can.cli",
     "nodes.merging.cli",
+    "nodes.scenario.cli",
 )
 
 
