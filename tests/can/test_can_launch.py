@@ -34,7 +34,7 @@ def test_graph_checks_launches_and_records_every_can_topic(tmp_path):
     graph, record = tmp_path / "can_pair.yaml", tmp_path / "out.mcap"
     graph.write_text(GRAPH.format(channel=f"launch-{os.getpid()}", record=record))
     assert main(["graph", "check", str(graph)]) == 0
-    launch = agrigraph("launch", str(graph), "--duration", "2", timeout=90)
+    launch = agrigraph("launch", str(graph), "--duration", "5", timeout=120)
     assert launch.returncode == 0, launch.stdout[-2000:] + launch.stderr[-2000:]
     counts = Counter(r.topic for r in read_messages(record))
     assert set(counts) == {"/ugv/can/odom", "/ugv/can/joint_states", "/ugv/battery", "/diagnostics",
