@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 
 from agrigraph.cli import Commands, print_json
-from nodes.sim.sensors import noise_statistics
-from nodes.sim.ugv_sim import UgvSimConfig, gps_error_stats, write_recording
 
 
 def add_ugv_args(parser: argparse.ArgumentParser) -> None:
@@ -28,6 +26,7 @@ def add_ugv_args(parser: argparse.ArgumentParser) -> None:
 
 def run_ugv(args: argparse.Namespace) -> int:
     """Run the simulation into the recording; returns the exit code."""
+    from nodes.sim.ugv_sim import UgvSimConfig, write_recording
     config = UgvSimConfig(pattern=args.pattern, gps=args.gps, outage=args.outage, duration_s=args.duration,
                           camera=args.camera, lidar=args.lidar, seed=args.seed)
     summary = write_recording(config, args.output)
@@ -48,6 +47,7 @@ def add_stats_args(parser: argparse.ArgumentParser) -> None:
 
 def run_stats(args: argparse.Namespace) -> int:
     """Print the raw GNSS error statistics of a recording."""
+    from nodes.sim.ugv_sim import gps_error_stats
     stats = gps_error_stats(args.recording)
     if args.json:
         print_json(stats)
@@ -67,6 +67,7 @@ def add_noise_args(parser: argparse.ArgumentParser) -> None:
 
 def run_noise(args: argparse.Namespace) -> int:
     """Print the measured long-run noise statistics of the default sensor models."""
+    from nodes.sim.sensors import noise_statistics
     stats = noise_statistics(args.hours, args.seed)
     if args.json:
         print_json(stats)
