@@ -36,20 +36,14 @@ class Scene:
 
 
 def field_config(crop: str, seed: int):
-    """FieldConfig of ``crop``'s row layout; (config, look): the look is the species drawn.
-
-    Crops the renderer has no look for yet are drawn with the sugar beet look on their own layout
-    (row and plant spacing); the look is reported in the result.
-    """
+    """FieldConfig of ``crop``'s row layout (row and plant spacing), drawn with its own plant model."""
     from nodes.sim.field import CROP_LAYOUTS, FieldConfig
-    from nodes.sim.plants import SPECIES
 
     name = {"sugarbeet": "sugar_beet"}.get(crop, crop)
     if name not in CROP_LAYOUTS:
         raise ValueError(f"unknown crop {crop!r}; known: {sorted(CROP_LAYOUTS)}")
-    look = name if name in SPECIES else "sugar_beet"
     rows, plants = CROP_LAYOUTS[name]
-    return FieldConfig(seed=seed, size_m=(50.0, 30.0), crop=look, row_spacing_m=rows, plant_spacing_m=plants), look
+    return FieldConfig(seed=seed, size_m=(50.0, 30.0), crop=name, row_spacing_m=rows, plant_spacing_m=plants)
 
 
 def make_scene(config, index: int) -> Scene:
@@ -113,7 +107,7 @@ def run_trials(crop: str, trials: int, seed: int, scenes: int, methods: Iterable
     """Every condition of the grid ``trials`` times for our pipeline and each baseline in ``methods``;
     ``log`` receives every trial's record."""
     params = params or MergeParams()
-    config, look = field_config(crop, seed)
+    config = field_config(crop, seed)
     rendered: dict[int, Scene] = {}  # rendered on first use: a cut-short run logs trials early
     names = ["agricolmap", *methods]
     records: dict[str, list[dict]] = {n: [] for n in names}
@@ -138,7 +132,7 @@ def run_trials(crop: str, trials: int, seed: int, scenes: int, methods: Iterable
             if log is not None:
                 log(record)
     out = summarize(records["agricolmap"])
-    out.update(crop=crop, look=look, seed=seed, scenes=scenes, trials_per_condition=trials,
+    out.update(crop=crop, seed=seed, scenes=scenes, trials_per_condition=trials,
                baselines={n: summarize(records[n]) for n in methods})
     return out
 
