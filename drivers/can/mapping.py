@@ -376,6 +376,9 @@ def load_mapping(path: str | Path, ports: dict[str, str] | None = None,
                 protections[message.name] = FrameProtection(message, *c.protection_names)
             except ValueError as exc:
                 raise c.fail(f"integrity.messages[{i}]", str(exc)) from None
+    for section in ("outputs", "inputs"):
+        if not isinstance(data.get(section) or {}, dict):
+            raise c.fail(section, f"expected a mapping of ports, got {type(data[section]).__name__}")
     outputs = {port: _output(c, str(port), raw, ports) for port, raw in (data.get("outputs") or {}).items()}
     inputs = {port: _input(c, str(port), raw, ports, set(protections))
               for port, raw in (data.get("inputs") or {}).items()}
