@@ -11,16 +11,13 @@ import numpy as np
 import yaml
 
 from agrigraph.record import read_messages, recording_summary
+from nodes.sim.ugv_sim import TOPIC_TYPES
 from tests.core.support import REPO, endpoint, env
 
-CONTRACT = {
-    "/ugv/gps/fix": "sensor_msgs/msg/NavSatFix", "/ugv/wheel_odom": "nav_msgs/msg/Odometry",
-    "/ugv/visual_odom": "nav_msgs/msg/Odometry", "/ugv/imu": "sensor_msgs/msg/Imu",
-    "/ugv/lidar/points": "sensor_msgs/msg/PointCloud2", "/tf_static": "tf2_msgs/msg/TFMessage",
-    "/ugv/ground_truth": "geometry_msgs/msg/PoseStamped", "/field/dem": "grid_map_msgs/msg/GridMap",
-    "/map/datum": "sensor_msgs/msg/NavSatFix", "/ugv/cmd_vel": "geometry_msgs/msg/TwistStamped",
-    "/ugv/pose": "geometry_msgs/msg/PoseWithCovarianceStamped",
-}
+# the dataset contract without the camera (the live graph has none), plus the closed loop
+CONTRACT = {**{t: ty for t, ty in TOPIC_TYPES.items() if not t.startswith("/ugv/camera")},
+            "/ugv/cmd_vel": "geometry_msgs/msg/TwistStamped",
+            "/ugv/pose": "geometry_msgs/msg/PoseWithCovarianceStamped"}
 
 
 def test_ugv_field_graph_launches_and_records_every_topic(tmp_path: Path) -> None:
