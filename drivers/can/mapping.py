@@ -149,6 +149,10 @@ class _Checker:
             raise self.fail(where, f"missing key(s) {sorted(missing)}")
         return value
 
+    def any_keys(self, value: Any, where: str) -> dict:
+        """``value`` as a mapping with free keys (a clear error when it is not a mapping)."""
+        return self.table(value, where, set(value) if isinstance(value, dict) else set())
+
     def number(self, value: Any, where: str) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             raise self.fail(where, f"expected a finite number, got {value!r}")
@@ -242,7 +246,7 @@ def _diagonal(c: _Checker, ftype: FieldType, value: dict, where: str) -> list[fl
 
 def _constants(c: _Checker, typename: str, raw: Any, where: str) -> dict[str, Any]:
     constants = {}
-    for path, value in c.table(raw, where, set(raw or {})).items():
+    for path, value in c.any_keys(raw, where).items():
         ftype = c.field(typename, path, f"{where}.{path}")
         if isinstance(value, dict) and set(value) == {"diagonal"}:
             value = _diagonal(c, ftype, value, f"{where}.{path}")
@@ -255,7 +259,7 @@ def _constants(c: _Checker, typename: str, raw: Any, where: str) -> dict[str, An
 
 def _fields(c: _Checker, typename: str, raw: Any, where: str) -> dict[str, tuple[FieldType, Any]]:
     fields: dict[str, tuple[FieldType, Source | tuple[Source, ...]]] = {}
-    for path, value in c.table(raw, where, set(raw or {})).items():
+    for path, value in c.any_keys(raw, where).items():
         fwhere = f"{where}.{path}"
         ftype = c.field(typename, path, fwhere)
         if ftype.base in ("string", "wstring"):
@@ -304,7 +308,7 @@ def _diagnostic(c: _Checker, raw: Any, where: str) -> DiagnosticSpec:
     level = c.table(spec["level"], f"{where}.level", {"signal", "map"}, {"signal", "map"})
     ref = c.signal(level["signal"], f"{where}.level.signal")
     levels = {}
-    for key, lvl in c.table(level["map"], f"{where}.level.map", set(level["map"] or {})).items():
+    for key, lvl in c.any_keys(level["map"], f"{where}.level.map").items():
         if lvl not in (0, 1, 2, 3):
             raise c.fail(f"{where}.level.map.{key}", f"level must be 0 OK, 1 WARN, 2 ERROR or 3 STALE, got {lvl!r}")
         levels[c.choice_value(ref, key, f"{where}.level.map.{key}")] = int(lvl)
