@@ -102,7 +102,6 @@ class InputQueue:
     def __init__(self, port: str, maxlen: int, policy: str, cond: threading.Condition) -> None:
         self.port, self.maxlen, self.policy, self.cond = port, maxlen, policy, cond
         self.items: deque[tuple[int, Received]] = deque()
-        self.dropped = 0
 
 
 class NodeProcess:
@@ -123,6 +122,7 @@ class NodeProcess:
         self._token = 0
         self._published: dict[str, tuple[str, int]] = {}
         self.decode_errors = 0
+        self._clock_started = False
         ns = spec.namespace
         self.publishers = {}
         for port, out in cls.outputs.items():
@@ -151,7 +151,6 @@ class NodeProcess:
                 queue = self.queues[port]
                 if queue.policy == "latest" and len(queue.items) >= queue.maxlen and not sample.token:
                     queue.items.popleft()
-                    queue.dropped += 1
                     self.node.count("dropped")
                 else:
                     while len(queue.items) >= queue.maxlen and not self.stopping.is_set():
@@ -203,7 +202,8 @@ class NodeProcess:
             if port == _CLOCK_PORT:
                 now = msgs.stamp_ns(message.clock)
                 assert isinstance(self.clock, SimClock)
-                if not self.dispatcher.timer_next:
+                if not self._clock_started:  # timers are scheduled from the first recorded time
+                    self._clock_started = True
                     self.clock.set(now)
                     self.dispatcher.start_timers(now)
                 self.dispatcher.fire_due_timers(now, set_time=self.clock.set)
