@@ -66,7 +66,7 @@ def _receiver(endpoint: str, ready: Any, results: Any, counts: dict[str, int]) -
 
 
 def run_bus_bench(counts: dict[str, int] | None = None, endpoint: str = "tcp/127.0.0.1:7461",
-                  throughput_s: float = 3.0) -> dict[str, Any]:
+                  throughput_s: float = 3.0, cpu_samples: int = 500) -> dict[str, Any]:
     """Measure and return the ``bench bus`` JSON object."""
     counts = counts or {"64B": 2000, "1MB": 300, "5MB": 200}
     ctx = mp.get_context("spawn")
@@ -93,6 +93,7 @@ def run_bus_bench(counts: dict[str, int] | None = None, endpoint: str = "tcp/127
                 time.sleep(gap)
         lat = results.get(timeout=600)
         image_rate = _throughput(bus, throughput_s)
+        cpu_us = {"warm": _cpu_costs(bus, 0.0, cpu_samples), "cold": _cpu_costs(bus, 0.002, cpu_samples)}
     finally:
         proc.join(10)
         bus.close()
@@ -104,7 +105,36 @@ def run_bus_bench(counts: dict[str, int] | None = None, endpoint: str = "tcp/127
                      "raw_p50_us": float(np.median(raw_l)), "raw_p99_us": float(np.percentile(raw_l, 99)),
                      "overhead_ratio": float(np.median(typed) / np.median(raw_l)), "samples": len(typed)}
     out["5MB"]["image_msgs_per_s"] = image_rate
+    out["64B"]["cpu_us"] = cpu_us
     return out
+
+
+def _cpu_costs(bus: Bus, gap_s: float, n: int = 500) -> dict[str, float]:
+    """Median in-process CPU cost (µs) of the 64 B typed steps and of a raw put.
+
+    ``gap_s = 0``: back to back (caches and branch predictors warm); ``gap_s = 0.002``: after
+    the same sleep the latency runs leave between samples, which is what a message pays there.
+    """
+    message = _payload_message(64)
+    raw = msgs.serialize(message)
+    pub = bus.publisher("/bench/cpu", "sensor_msgs/msg/Image")
+    raw_pub = bus.session.declare_publisher("bench_raw/cpu", express=True)
+    steps = {"publish": lambda: pub.publish(message, 0), "serialize": lambda: msgs.serialize(message),
+             "deserialize": lambda: msgs.deserialize(raw, "sensor_msgs/msg/Image"),
+             "raw_put": lambda: raw_pub.put(raw)}
+    costs = {}
+    for name, step in steps.items():
+        times = []
+        for _ in range(n):
+            if gap_s:
+                time.sleep(gap_s)
+            start = time.perf_counter_ns()
+            step()
+            times.append(time.perf_counter_ns() - start)
+        costs[name] = float(np.median(times) / 1e3)
+    pub.close()
+    raw_pub.undeclare()
+    return costs
 
 
 def _throughput(bus: Bus, seconds: float) -> float:
