@@ -28,20 +28,30 @@ class Commands:
         self._groups: dict[tuple[str, ...], argparse._SubParsersAction] = {
             (): self.parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
         }
+        self._group_help: dict[tuple[str, ...], tuple[Any, list[str]]] = {}  # help line, child words
 
     def _subparsers(self, words: tuple[str, ...]) -> argparse._SubParsersAction:
         if words not in self._groups:
             parent = self._subparsers(words[:-1])
-            group_parser = parent.add_parser(words[-1], help=f"{words[-1]} commands")
+            group_parser = parent.add_parser(words[-1], help="")
+            self._group_help[words] = (parent._choices_actions[-1], [])
             self._groups[words] = group_parser.add_subparsers(
                 dest="_".join(words) + "_command", metavar="COMMAND", required=True)
         return self._groups[words]
+
+    def _list_in_group_help(self, words: tuple[str, ...]) -> None:
+        """Keep a group's help line listing its sub-commands (``graph: check, show``)."""
+        if words[:-1] in self._group_help:
+            line, children = self._group_help[words[:-1]]
+            children.append(words[-1])
+            line.help = ", ".join(children)
 
     def add(self, name: str, run: Callable[[argparse.Namespace], int], *,
             configure: Callable[[argparse.ArgumentParser], None] | None = None, help: str = "") -> None:
         """Register ``run`` under the space-separated command words ``name``."""
         words = tuple(name.split())
         parser = self._subparsers(words[:-1]).add_parser(words[-1], help=help, description=help)
+        self._list_in_group_help(words)
         if configure is not None:
             configure(parser)
         parser.set_defaults(_run=run)
