@@ -56,6 +56,8 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--band-jitter", type=float, default=0.05,
                    help="per-band random gain in augmentation (default 0.05; synthetic-to-real: 0.25)")
+    p.add_argument("--loss", default="ce", choices=("ce", "lovasz"),
+                   help="pixel net loss: weighted cross entropy, or that + Lovasz-softmax (default ce)")
     p.add_argument("--mix", nargs="+", type=float, help="sampling weight of each --data folder (default: equal)")
     p.add_argument("--limit", nargs="+", type=int,
                    help="use at most N images of each --data folder (chosen with --seed; 0 = all)")
@@ -93,7 +95,7 @@ def run_train(args: argparse.Namespace) -> int:
     kind = "blob" if args.model == "blob" else "pixel"
     cfg = TrainConfig(kind=kind, layout=args.layout, epochs=args.epochs, steps=args.steps, batch=args.batch,
                       crop=args.crop, width=args.width, factor=args.factor, seed=args.seed,
-                      band_jitter=args.band_jitter, threads=args.threads)
+                      band_jitter=args.band_jitter, threads=args.threads, loss=args.loss)
     checkpoint = args.out.with_suffix(".ckpt")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     bar = progress(range(cfg.epochs), total=cfg.epochs, desc=f"train {args.model}")

@@ -42,7 +42,6 @@ class PatchNet(nn.Module):
         self.convs = nn.ModuleList(layer for layer in layers if isinstance(layer, nn.Conv2d))
         self.patch_size = patch
         self.n_classes = n_classes
-        self.lrn = nn.LocalResponseNorm(5)
         self.stride = 1
         size = patch
         self.head_start, self.head_size = 0, patch   # the FC part: layers after the last pool
@@ -53,6 +52,8 @@ class PatchNet(nn.Module):
                 size = (size - layer.kernel) // layer.stride + 1
                 self.stride *= layer.stride
                 self.head_start, self.head_size = i + 1, size
+            elif i == self.head_start and layer in ("relu", "lrn"):
+                self.head_start = i + 1   # pointwise layers right after the last pool belong to the trunk
         if size != 1:
             raise ValueError(f"layers reduce a {patch}x{patch} patch to {size}x{size}, not 1x1")
 
@@ -62,13 +63,13 @@ class PatchNet(nn.Module):
             if isinstance(layer, nn.Conv2d):
                 x = F.conv2d(x, layer.weight, layer.bias, dilation=dilation)
             elif isinstance(layer, Pool):
-                x = F.max_pool2d(x, layer.kernel, stride=1 if dilate else layer.stride, dilation=dilation)
+                x = max_pool(x, layer.kernel, stride=1 if dilate else layer.stride, dilation=dilation)
                 if dilate:
                     dilation *= layer.stride
             elif layer == "relu":
                 x = F.relu(x)
             elif layer == "lrn":
-                x = self.lrn(x)
+                x = local_response_norm(x)
         return x
 
     def patch(self, x: torch.Tensor) -> torch.Tensor:
@@ -88,14 +89,55 @@ class PatchNet(nn.Module):
     def grid_at(self, x: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor) -> torch.Tensor:
         """Logits N x classes of the ``grid`` cells (rows[k], cols[k]) only: the convolution
         trunk runs on the whole image, the FC head only on the requested cells."""
-        trunk = self._run(x, dilate=False, stop=self.head_start)[0]
-        k = torch.arange(self.head_size)
-        windows = trunk[:, (rows[:, None] + k)[:, :, None], (cols[:, None] + k)[:, None, :]]
-        return self._run(windows.permute(1, 0, 2, 3), dilate=False, start=self.head_start)[:, :, 0, 0]
+        return self._head_at(self._run(x, dilate=False, stop=self.head_start), rows, cols, 1)
+
+    def dense_at(self, x: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor) -> torch.Tensor:
+        """Logits N x classes of the ``dense`` outputs (rows[k], cols[k]) only (dilated trunk
+        on the whole image, the FC head only at the requested pixels)."""
+        return self._head_at(self._run(x, dilate=True, stop=self.head_start), rows, cols, self.stride)
+
+    def _head_at(self, trunk: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor, step: int) -> torch.Tensor:
+        """The FC head at trunk windows with top-left (rows, cols) and tap spacing ``step``: its
+        first layer (a convolution covering the window) as one gather + matrix product."""
+        conv = self.layers[self.head_start]
+        channels, height, width = trunk.shape[1:]
+        k = torch.arange(self.head_size) * step
+        index = (rows[:, None, None] + k[:, None]) * width + cols[:, None, None] + k[None, :]  # N x kh x kw
+        pixels = trunk[0].reshape(channels, height * width).T.contiguous()            # HW x C
+        windows = pixels[index.reshape(-1)].reshape(len(rows), -1)                   # N x (kh kw C)
+        weight = conv.weight.permute(0, 2, 3, 1).reshape(conv.out_channels, -1)
+        out = torch.addmm(conv.bias, windows, weight.T)[:, :, None, None]
+        return self._run(out, dilate=False, start=self.head_start + 1)[:, :, 0, 0]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Training forward pass on patches (same as ``patch``)."""
         return self.patch(x)
+
+
+def max_pool(x: torch.Tensor, kernel: int, stride: int, dilation: int = 1) -> torch.Tensor:
+    """``F.max_pool2d(x, kernel, stride, dilation=dilation)`` (no padding) as separable shifted
+    maxima: the same numbers, ~15x faster for stride 1 on CPU."""
+    span = (kernel - 1) * dilation
+    height, width = x.shape[-2] - span, x.shape[-1] - span
+    rows = x[..., :height, :]
+    for i in range(1, kernel):
+        rows = torch.maximum(rows, x[..., i * dilation:i * dilation + height, :])
+    out = rows[..., :width]
+    for i in range(1, kernel):
+        out = torch.maximum(out, rows[..., i * dilation:i * dilation + width])
+    return out[..., ::stride, ::stride] if stride > 1 else out
+
+
+def local_response_norm(x: torch.Tensor, size: int = 5, alpha: float = 1e-4, beta: float = 0.75,
+                        k: float = 1.0) -> torch.Tensor:
+    """Cross-channel LRN, ``x / (k + alpha/size * sum of x^2 over size channels)^beta`` as
+    ``F.local_response_norm`` defines it, with shifted sums instead of a 3-D average pool."""
+    n = x.shape[1]
+    sq = F.pad(x * x, (0, 0, 0, 0, size // 2, (size - 1) // 2))
+    total = sq[:, :n].clone()
+    for i in range(1, size):
+        total += sq[:, i:i + n]
+    return x / total.mul_(alpha / size).add_(k).pow_(beta)
 
 
 def snet(in_channels: int, width: int = 8) -> PatchNet:

@@ -50,7 +50,22 @@ def upsample_nearest(plane: np.ndarray, stride: int, shape: tuple[int, int]) -> 
     """Repeat each pixel ``stride`` x ``stride`` times and crop to ``shape``."""
     if stride == 1:
         return plane[: shape[0], : shape[1]]
-    return plane.repeat(stride, axis=0).repeat(stride, axis=1)[: shape[0], : shape[1]]
+    h, w = plane.shape
+    blocks = np.broadcast_to(plane[:, None, :, None], (h, stride, w, stride))
+    return blocks.reshape(h * stride, w * stride)[: shape[0], : shape[1]]
+
+
+def ndvi_table(threshold: float) -> np.ndarray:
+    """256 x 256 bool table: [red, nir] -> NDVI > ``threshold`` for 8-bit bands (exact, one lookup per pixel)."""
+    red, nir = np.meshgrid(np.arange(256, dtype=np.float32), np.arange(256, dtype=np.float32), indexing="ij")
+    return nir - red > np.float32(threshold) * (nir + red)  # NDVI = (nir - red) / (nir + red)
+
+
+def ndvi_gate_mask(image: np.ndarray, layout: str, table: np.ndarray) -> np.ndarray:
+    """Full-resolution NDVI gate of a uint8 image through ``ndvi_table``."""
+    index = image[..., band_index(layout, "r")].astype(np.uint16) << 8
+    index |= image[..., band_index(layout, "nir")]
+    return np.take(table.ravel(), index)
 
 
 def check_image(image: np.ndarray, channels: int) -> None:
@@ -76,6 +91,7 @@ class PixelSegmenter:
         if ndvi_gate is not None and not {"r", "nir"} <= set(bands):
             raise ValueError(f"an NDVI gate needs red and NIR bands; layout {layout!r} has {bands}")
         self.ndvi_gate = ndvi_gate
+        self._gate_table = None if ndvi_gate is None else ndvi_table(ndvi_gate)
 
     @torch.inference_mode()
     def segment(self, image: np.ndarray) -> Segmentation:
@@ -86,10 +102,8 @@ class PixelSegmenter:
         score = torch.softmax(logits, dim=1).amax(dim=1)[0].numpy()
         s = self.net.out_stride
         labels = upsample_nearest(labels, s, image.shape[:2])
-        if self.ndvi_gate is not None:
-            red = image[..., band_index(self.layout, "r")].astype(np.float32)
-            nir = image[..., band_index(self.layout, "nir")].astype(np.float32)
-            labels = np.where(nir - red > self.ndvi_gate * (nir + red), labels, 0).astype(np.uint8)  # NDVI > gate
+        if self._gate_table is not None:
+            labels = labels * ndvi_gate_mask(image, self.layout, self._gate_table)  # NDVI > gate
         return Segmentation(labels, upsample_nearest(score, s, image.shape[:2]))
 
 
@@ -111,6 +125,10 @@ class BlobParams:
     cnet_factor: int = 4
     min_area: int = 4
 
+    def __post_init__(self) -> None:
+        if self.snet_factor < 1 or self.cnet_factor % self.snet_factor:
+            raise ValueError(f"cnet_factor {self.cnet_factor} must be a multiple of snet_factor {self.snet_factor}")
+
 
 class BlobSegmenter:
     """NDVI vegetation validated by sNet, classified by cNet, labelled blob by blob."""
@@ -124,28 +142,36 @@ class BlobSegmenter:
             raise ValueError(f"mode must be one of {BLOB_MODES}, got {mode!r}")
         self.snet, self.cnet = s_net.eval(), c_net.eval()
         self.layout, self.params, self.mode = layout, params, mode
+        self._gate_table = ndvi_table(params.ndvi_threshold)
 
     def vegetation(self, image: np.ndarray, x: torch.Tensor | None = None) -> np.ndarray:
-        """Vegetation mask at 1/snet_factor: NDVI above threshold and confirmed by sNet."""
+        """Vegetation mask at 1/snet_factor: NDVI above threshold and confirmed by sNet
+        (sNet's FC head runs only on the NDVI candidates)."""
         p = self.params
         x = _pool(to_tensor(image), p.snet_factor) if x is None else x
         red = x[0, band_index(self.layout, "r")].numpy()
         nir = x[0, band_index(self.layout, "nir")].numpy()
         candidates = ndvi(red, nir) > p.ndvi_threshold
+        rows, cols = (torch.from_numpy(v) for v in np.nonzero(candidates))
+        if rows.numel() == 0:
+            return candidates
         half = self.snet.patch_size // 2
-        logits = self.snet.dense(F.pad(x, (half,) * 4, mode="replicate"))
-        return candidates & (logits[0, 1] > logits[0, 0]).numpy()
+        logits = self.snet.dense_at(F.pad(x, (half,) * 4, mode="replicate"), rows, cols)
+        candidates[rows.numpy(), cols.numpy()] = (logits[:, 1] > logits[:, 0]).numpy()
+        return candidates
 
-    def cnet_probs(self, image: np.ndarray, shape: tuple[int, int], near: np.ndarray | None = None) -> torch.Tensor:
+    def cnet_probs(self, image: np.ndarray, shape: tuple[int, int], near: np.ndarray | None = None,
+                   x: torch.Tensor | None = None) -> torch.Tensor:
         """cNet class probabilities on its grid (every pixel in ``dense`` mode), bilinearly
         resampled to ``shape``: 1 x 3 x h x w.
 
         With ``near`` (an h x w mask) the FC head runs only on the grid cells that the
         bilinear resampling reads for the pixels of ``near`` (their values are exact, the
         others read as soil): the thesis' "classify only the vegetation", at a fraction of the cost.
+        ``x`` is the image already pooled by ``snet_factor`` (saves pooling the full image again).
         """
         p = self.params
-        x = _pool(to_tensor(image), p.cnet_factor)
+        x = _pool(to_tensor(image), p.cnet_factor) if x is None else _pool(x, p.cnet_factor // p.snet_factor)
         half = self.cnet.patch_size // 2
         s = 1 if self.mode == "dense" else self.cnet.stride
         x = F.pad(x, (half, half + s, half, half + s), mode="replicate")
@@ -197,17 +223,14 @@ class BlobSegmenter:
         p = self.params
         x = _pool(to_tensor(image), p.snet_factor)
         veg = self.vegetation(image, x)
-        probs = self.cnet_probs(image, veg.shape, veg if self.mode == "blob" else None)[0].numpy()
+        probs = self.cnet_probs(image, veg.shape, veg if self.mode == "blob" else None, x)[0].numpy()
         if self.mode in ("grid", "dense"):
             labels = np.where(veg, probs.argmax(axis=0), 0).astype(np.uint8)
             score = np.where(labels > 0, probs.max(axis=0), 0).astype(np.float32)
         else:
             labels, score = blob_vote(veg, probs, p.min_area)
         shape = image.shape[:2]
-        labels = upsample_nearest(labels, p.snet_factor, shape)
-        red = image[..., band_index(self.layout, "r")].astype(np.float32)
-        nir = image[..., band_index(self.layout, "nir")].astype(np.float32)
-        labels = np.where(nir - red > p.ndvi_threshold * (nir + red), labels, 0).astype(np.uint8)  # NDVI
+        labels = upsample_nearest(labels, p.snet_factor, shape) * ndvi_gate_mask(image, self.layout, self._gate_table)
         return Segmentation(labels, upsample_nearest(score, p.snet_factor, shape))
 
 

@@ -19,6 +19,7 @@ from torch.nn import functional as F
 from nodes.segmentation.augment import augmented_crop
 from nodes.segmentation.channels import check_layout
 from nodes.segmentation.datasets import Sample
+from nodes.segmentation.losses import LOSSES, segmentation_loss
 from nodes.segmentation.patchnets import PatchNet, cnet, snet
 from nodes.segmentation.pixelnet import PixelNet
 from nodes.segmentation.segmenters import BlobParams, BlobSegmenter, PixelSegmenter
@@ -41,11 +42,14 @@ class TrainConfig:
     factor: int = 8
     threads: int = 1
     band_jitter: float = 0.05    # per-band gain augmentation (larger for synthetic-to-real)
+    loss: str = "ce"             # pixel net: "ce" or "lovasz" (ce + Lovasz-softmax, losses.py)
 
     def __post_init__(self) -> None:
         if self.kind not in ("pixel", "blob"):
             raise ValueError(f"kind must be 'pixel' or 'blob', got {self.kind!r}")
         check_layout(self.layout)
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
         for name in ("epochs", "steps", "batch", "crop", "width", "factor", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -139,7 +143,7 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
 
     def loss_fn() -> torch.Tensor:
         x, y = sampler.batch(cfg.batch, size)
-        return F.cross_entropy(net.forward_pooled(x), y, weight=weight)
+        return segmentation_loss(net.forward_pooled(x), y, weight, cfg.loss)
 
     _fit(list(net.parameters()), loss_fn, cfg, checkpoint, lambda: {"state": net.state_dict()}, report)
     bands = check_layout(cfg.layout)

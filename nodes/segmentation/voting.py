@@ -22,13 +22,14 @@ def blob_vote(vegetation: np.ndarray, probs: np.ndarray, min_area: int = 1) -> t
     score = np.zeros(vegetation.shape, np.float32)
     if n == 0:
         return labels, score
-    idx = np.arange(1, n + 1)
-    votes = probs.argmax(axis=0)
-    counts = np.stack([ndimage.sum_labels(votes == c, blobs, idx) for c in range(3)], axis=1)
+    ids = blobs[vegetation]                       # only vegetation pixels vote
+    pixel_probs = probs[:, vegetation]            # 3 x V
+    votes = pixel_probs.argmax(axis=0)
+    counts = np.bincount(ids * 3 + votes, minlength=3 * (n + 1)).reshape(n + 1, 3)[1:]
     winner = counts.argmax(axis=1)
-    mean_prob = np.stack([ndimage.mean(probs[c], blobs, idx) for c in range(3)], axis=1)
     area = counts.sum(axis=1)
     winner[area < min_area] = 0
+    prob_sum = np.bincount(ids, weights=pixel_probs[winner[ids - 1], np.arange(ids.size)], minlength=n + 1)[1:]
     lut = np.concatenate([[0], winner]).astype(np.uint8)
-    slut = np.concatenate([[0.0], np.where(winner > 0, mean_prob[np.arange(n), winner], 0.0)]).astype(np.float32)
+    slut = np.concatenate([[0.0], np.where(winner > 0, prob_sum / np.maximum(area, 1), 0.0)]).astype(np.float32)
     return lut[blobs], slut[blobs]

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from nodes.segmentation.patchnets import cnet, features, snet
+from nodes.segmentation.patchnets import cnet, features, local_response_norm, max_pool, snet
 
 
 @pytest.fixture(autouse=True)
@@ -47,3 +47,28 @@ def test_cnet_features_are_fc1():
     net = cnet(2)
     f = features(net, torch.rand(1, 2, 61 + 8, 61))
     assert f.shape == (1, 48, 3, 1)
+
+
+@pytest.mark.parametrize(("kernel", "stride", "dilation"), [(3, 1, 1), (3, 2, 1), (3, 1, 2), (3, 2, 2), (2, 2, 1)])
+def test_max_pool_equals_torch(kernel, stride, dilation):
+    x = torch.randn(2, 5, 23, 19)
+    ref = torch.nn.functional.max_pool2d(x, kernel, stride, dilation=dilation)
+    out = max_pool(x, kernel, stride, dilation)
+    assert out.shape == ref.shape
+    torch.testing.assert_close(out, ref, atol=0, rtol=0)
+
+
+def test_local_response_norm_equals_torch():
+    x = torch.randn(2, 8, 7, 9) * 30
+    torch.testing.assert_close(local_response_norm(x), torch.nn.functional.local_response_norm(x, 5))
+
+
+@pytest.mark.parametrize("make", [snet, cnet])
+def test_dense_at_equals_dense(make):
+    net = make(2).eval()
+    p = net.patch_size
+    x = torch.rand(1, 2, p + 13, p + 17)
+    rows, cols = torch.tensor([0, 13, 5, 7]), torch.tensor([0, 17, 2, 11])
+    with torch.no_grad():
+        dense = net.dense(x)[0]
+        torch.testing.assert_close(net.dense_at(x, rows, cols), dense[:, rows, cols].T, atol=1e-5, rtol=1e-4)

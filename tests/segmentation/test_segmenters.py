@@ -69,3 +69,14 @@ def test_grid_at_equals_grid():
         grid = net.grid(x)[0]
         rows, cols = torch.tensor([0, 3, 6, 2]), torch.tensor([0, 9, 1, 5])
         torch.testing.assert_close(net.grid_at(x, rows, cols), grid[:, rows, cols].T, atol=1e-5, rtol=1e-4)
+
+
+def test_ndvi_table_equals_the_float_formula():
+    from nodes.segmentation.segmenters import ndvi_gate_mask, ndvi_table
+
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, (31, 17, 2), dtype=np.uint8)
+    red, nir = image[..., 0].astype(np.float64), image[..., 1].astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ref = (nir - red) / (nir + red) > 0.2
+    np.testing.assert_array_equal(ndvi_gate_mask(image, "rnir", ndvi_table(0.2)), ref)
