@@ -31,6 +31,10 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", type=Path, help="write success-rate curves (PNG) of the result here")
     p.add_argument("--log", type=Path, help="write every trial's record to this file (JSON lines)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (this machine is shared: 1 or 2)")
+    p.add_argument("--dt", default="1,3,5", help="initial translation errors of the grid [m]")
+    p.add_argument("--dyaw", default="0,0.1,0.2", help="initial heading errors of the grid [rad]")
+    p.add_argument("--scale-err", default="0,0.15,0.3", help="directional scale errors of the grid")
+    p.add_argument("--scene-cache", type=Path, help="folder keeping rendered scenes (.npz) between runs")
     p.add_argument("--from-log", type=Path, help="summarize the trials of an earlier --log instead of running")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
 
@@ -48,11 +52,16 @@ def run_eval(args: argparse.Namespace) -> int:
         print(f"error: unknown baselines {unknown} (known: {sorted(BASELINES)}) or trials/scenes < 1",
               file=sys.stderr)
         return 2
+    try:
+        grid = _grid(args)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.from_log:
         result = summarize_log(args.from_log.read_text().splitlines())
         result["crop"] = args.crop
     else:
-        result = _run(args, methods, run_trials)
+        result = _run(args, methods, grid, run_trials)
     if args.out:
         args.out.write_text(json.dumps(result, indent=1, sort_keys=True))
     if args.plot:
@@ -69,7 +78,7 @@ def run_eval(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run(args: argparse.Namespace, methods: list[str], run_trials) -> dict:
+def _run(args: argparse.Namespace, methods: list[str], grid, run_trials) -> dict:
     log_file = args.log.open("w") if args.log else None
 
     def log(record: dict) -> None:
@@ -79,10 +88,26 @@ def _run(args: argparse.Namespace, methods: list[str], run_trials) -> dict:
     try:
         return run_trials(args.crop, args.trials, args.seed, args.scenes, methods,
                           progress=lambda jobs: progress(jobs, total=len(jobs), desc="registration"),
-                          log=log if log_file else None)
+                          log=log if log_file else None, cache=args.scene_cache, grid=grid)
     finally:
         if log_file:
             log_file.close()
+
+
+def _grid(args: argparse.Namespace) -> tuple[list[float], list[float], list[float]]:
+    """The condition grid of --dt, --dyaw, --scale-err; ValueError naming a bad list."""
+    out = []
+    for name in ("dt", "dyaw", "scale_err"):
+        text = getattr(args, name)
+        try:
+            values = [float(v) for v in text.split(",")]
+        except ValueError:
+            raise ValueError(f"--{name.replace('_', '-')} must be comma-separated numbers, got {text!r}") from None
+        bad = not values or not all(np.isfinite(v) and v >= 0 for v in values)
+        if bad or (name == "scale_err" and max(values) >= 1):
+            raise ValueError(f"--{name.replace('_', '-')}: need finite values >= 0 (scale errors < 1), got {text!r}")
+        out.append(values)
+    return out[0], out[1], out[2]
 
 
 def _register_args(p: argparse.ArgumentParser) -> None:

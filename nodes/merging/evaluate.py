@@ -13,6 +13,7 @@ import itertools
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -61,6 +62,30 @@ def make_scene(config, index: int) -> Scene:
     return Scene(uav, ugv_cloud(field, ugv_rect, seed=index), ugv_rect)
 
 
+def cached_scene(config, index: int, cache: Path | None) -> Scene:
+    """``make_scene``, stored in / loaded from ``cache`` (a folder of .npz files) when one is given.
+
+    The file name holds every FieldConfig value, so a changed world is rendered again."""
+    if cache is None:
+        return make_scene(config, index)
+    import hashlib
+
+    from nodes.sim.clouds import PatchCloud
+
+    key = hashlib.sha1(repr(sorted(config.__dict__.items())).encode()).hexdigest()[:12]
+    path = Path(cache) / f"scene-{config.crop}-{config.seed}-{index}-{key}.npz"
+    if path.is_file():
+        with np.load(path) as z:
+            clouds = [PatchCloud(z[f"{k}_xyz"], z[f"{k}_rgb"], z[f"{k}_labels"], z[f"{k}_map"]) for k in ("uav", "ugv")]
+            return Scene(*clouds, tuple(float(v) for v in z["rect"]))
+    scene = make_scene(config, index)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {f"{k}_{f}": getattr(getattr(scene, k), a) for k in ("uav", "ugv")
+              for f, a in (("xyz", "xyz"), ("rgb", "rgb"), ("labels", "labels"), ("map", "map_from_cloud"))}
+    np.savez(path, rect=np.array(scene.ugv_rect), **arrays)
+    return scene
+
+
 def perturbed(scene: Scene, dt: float, dyaw: float, scale: float, rng: np.random.Generator):
     """The scene's UGV cloud with the condition's geotag error, and the true UGV -> UAV transform."""
     from nodes.sim.clouds import CloudErrors, regeotag, ugv_to_uav
@@ -103,22 +128,24 @@ def run_method(name: str, uav, ugv, params: MergeParams) -> tuple[np.ndarray | N
 
 def run_trials(crop: str, trials: int, seed: int, scenes: int, methods: Iterable[str],
                params: MergeParams | None = None, progress: Callable = iter,
-               log: Callable[[dict], None] | None = None) -> dict:
-    """Every condition of the grid ``trials`` times for our pipeline and each baseline in ``methods``;
-    ``log`` receives every trial's record."""
+               log: Callable[[dict], None] | None = None, cache: Path | None = None,
+               grid: tuple[Iterable[float], Iterable[float], Iterable[float]] = (DT_M, DYAW_RAD, SCALE_ERR)) -> dict:
+    """Every condition of ``grid`` (dt_m x dyaw_rad x scale_err values; default the issue's envelope)
+    ``trials`` times for our pipeline and each baseline in ``methods``; ``log`` receives every trial's
+    record; rendered scenes are kept in ``cache`` when given."""
     params = params or MergeParams()
     config = field_config(crop, seed)
     rendered: dict[int, Scene] = {}  # rendered on first use: a cut-short run logs trials early
     names = ["agricolmap", *methods]
     records: dict[str, list[dict]] = {n: [] for n in names}
-    conditions = list(itertools.product(DT_M, DYAW_RAD, SCALE_ERR))
+    conditions = list(itertools.product(*grid))
     jobs = [(c, k, (i + k) % scenes) for i, c in enumerate(conditions) for k in range(trials)]
     # a seeded shuffle: a run cut short (see --log) still covers the whole envelope evenly
     jobs = [jobs[i] for i in np.random.default_rng(seed).permutation(len(jobs))]
     for (dt, dyaw, scale), k, scene_index in progress(jobs):
         rng = np.random.default_rng([seed, int(dt * 100), int(dyaw * 1000), int(scale * 100), k])
         if scene_index not in rendered:
-            rendered[scene_index] = make_scene(config, scene_index)
+            rendered[scene_index] = cached_scene(config, scene_index, cache)
         scene = rendered[scene_index]
         ugv, truth = perturbed(scene, dt, dyaw, scale, rng)
         centre = ugv.xyz.mean(axis=0)

@@ -88,19 +88,17 @@ def patchmatch(src: DescriptorLevel, dst: DescriptorLevel, flow: np.ndarray, rad
 
 
 def exhaustive_flow(src: DescriptorLevel, dst: DescriptorLevel, alpha: float = 1.0, beta: float = 0.5,
-                    dst_stride: int = 1, block: int = 512) -> tuple[np.ndarray, np.ndarray]:
-    """Per source cell, the flow to its cheapest destination cell; with ``dst_stride`` > 1 only every
-    dst_stride-th row and column of the destination takes part (a cheap coarse look).
+                    block: int = 512) -> tuple[np.ndarray, np.ndarray]:
+    """Per source cell, the flow to its cheapest destination cell.
 
     Brute force over every valid destination cell (the caller bounds the destination map), with
     |a - b|^2 = |a|^2 + |b|^2 - 2 a.b as matrix products.
     """
-    sub = (slice(None, None, dst_stride), slice(None, None, dst_stride))
     shape = src.valid.shape
     centres = src.centres().reshape(-1, 2)
-    d_valid = dst.valid[sub]
-    d_centres = dst.centres()[sub][d_valid]
-    dv, dg = dst.visual[sub][d_valid], dst.geometric[sub][d_valid]
+    d_valid = dst.valid
+    d_centres = dst.centres()[d_valid]
+    dv, dg = dst.visual[d_valid], dst.geometric[d_valid]
     dv2, dg2 = (dv * dv).sum(axis=1), (dg * dg).sum(axis=1)
     sv, sg = src.visual.reshape(len(centres), -1), src.geometric.reshape(len(centres), -1)
     flow = np.zeros((len(centres), 2))

@@ -14,9 +14,11 @@ from scipy.spatial import cKDTree
 
 from nodes.merging.affine import apply, fit_affine, polar_2d
 from nodes.merging.cpd import cpd_affine
+from nodes.merging.dense import ecc_affine
 from nodes.merging.descriptors import daisy, fpfh_height
-from nodes.merging.flow import BAD_COST, DescriptorLevel, cpm_flow, exhaustive_flow
+from nodes.merging.flow import BAD_COST, DescriptorLevel, cpm_flow
 from nodes.merging.gridmap import GridMap, build_grid, exg
+from nodes.merging.search import Candidate, hypotheses, row_residual, search_level
 from nodes.merging.voting import vote_flow
 
 SUPPORT_M = 0.8  # radius of the coarsest descriptors (DAISY 4 cells, FPFH 3 cells of 0.16 m) plus a margin
@@ -35,10 +37,15 @@ class MergeParams:
     finest_level: int = 2  # matching starts at cell_m * 2**finest_level
     levels: int = 2  # pyramid levels used by the flow
     max_offset_m: float = 5.5  # largest initial translation error searched (bounds the UAV map crop)
-    rewarp_offset_m: float = 0.4  # search radius of the second flow pass (cloud re-warped by the first fit)
-    hypothesis_yaws: tuple[float, ...] = (-0.2, -0.1, 0.0, 0.1, 0.2)  # pre-warp headings [rad]
-    hypothesis_scales: tuple[float, ...] = (0.75, 0.87, 1.15, 1.3, 1.45)  # pre-warp one-axis scales (x or y)
-    hypotheses_kept: int = 3  # best coarse hypotheses given a full first flow pass
+    rewarp_offset_m: float = 0.4  # search radius of the local flow passes (cloud pre-warped)
+    search_level: int = 2  # the global search runs on cells of cell_m * 2**search_level
+    search_yaw_max: float = 0.2  # headings searched: +-search_yaw_max [rad] ...
+    search_yaw_step: float = 0.05  # ... in steps of this
+    search_scale_max: float = 0.32  # one-axis scale errors searched: up to this, along map x or y ...
+    search_scale_step: float = 0.06  # ... in steps of the factor 1 + this
+    row_sigma_m: float = 0.3  # the global search correlates ExG minus its average along the rows over this
+    hypotheses_kept: int = 3  # best distinct pre-warps of the search given a local flow pass
+    dense_levels: tuple[int, ...] = (1, 0)  # ECC refinement after CPD on cells of cell_m * 2**level
     alpha: float = 1.0  # weight of the visual cost
     beta: float = 0.5  # weight of the geometric cost
     vote_step_m: float = 0.25  # t_f
@@ -176,14 +183,17 @@ def register_clouds(uav_xyz: np.ndarray, uav_rgb: np.ndarray | None, ugv_xyz: np
     uav_grid = grid_map(uav_xyz, uav_rgb, params)
     dst = descriptor_pyramid(uav_grid, params)
     timings["uav_map"] = time.perf_counter() - t0
-    ranked = _ranked_hypotheses(grid_map(ugv0, ugv_rgb, params), dst[-1], params)
-    timings["hypotheses"] = time.perf_counter() - t0 - sum(timings.values())
-    fit = _first_pass(ugv0, ugv_rgb, ranked[: params.hypotheses_kept], uav_grid, uav_xyz, dst, params, rng)
+    ugv_grid = grid_map(ugv0, ugv_rgb, params)
+    found = global_search(uav_grid, ugv_grid, params)
+    timings["search"] = time.perf_counter() - t0 - sum(timings.values())
+    fit = _first_pass(ugv0, ugv_rgb, [c.matrix for c in found], uav_grid, uav_xyz, dst, params, rng)
     fit, (src_pts, dst_pts) = _flow_fit(ugv0, ugv_rgb, fit, uav_grid, uav_xyz, dst, params.rewarp_offset_m,
                                         params, rng)
     timings["flow_voting_fit"] = time.perf_counter() - t0 - sum(timings.values())
     refined = _refine(uav_xyz, uav_rgb, ugv0, ugv_rgb, fit, params, rng)
     timings["cpd"] = time.perf_counter() - t0 - sum(timings.values())
+    refined = dense_refine(uav_grid, ugv_grid, refined, params)
+    timings["ecc"] = time.perf_counter() - t0 - sum(timings.values())
     agree = np.linalg.norm(apply(refined, src_pts) - dst_pts, axis=1) < params.inlier_m
     residual = _residual(uav_xyz, uav_rgb, ugv0, ugv_rgb, refined, params, rng)
     timings["total"] = time.perf_counter() - t0
@@ -191,52 +201,43 @@ def register_clouds(uav_xyz: np.ndarray, uav_rgb: np.ndarray | None, ugv_xyz: np
     return Registration(refined @ init, ok, status, int(agree.sum()), residual, timings)
 
 
-def hypotheses(params: MergeParams) -> list[np.ndarray]:
-    """Planar pre-warps tried before the flow: headings x one-axis scales (the directional scale error)."""
-    out = []
-    for yaw in params.hypothesis_yaws:
-        c, s = np.cos(yaw), np.sin(yaw)
-        rot = np.array([[c, -s], [s, c]])
-        out.append(rot)
-        for k in params.hypothesis_scales:
-            out += [rot @ np.diag([k, 1.0]), rot @ np.diag([1.0, k])]
-    return out
+def global_search(uav_grid: GridMap, ugv_grid: GridMap, params: MergeParams) -> list[Candidate]:
+    """The best planar pre-warps (heading, one-axis scale, translation) by ZNCC of the row-residual
+    ExG grids on cells of cell_m * 2**search_level, best first (``search.search_level``)."""
+    uav, ugv = uav_grid, ugv_grid
+    for _ in range(params.search_level):
+        uav, ugv = uav.pooled(), ugv.pooled()
+    uav, ugv = row_residual(uav, params.row_sigma_m), row_residual(ugv, params.row_sigma_m)
+    trials = hypotheses(params.search_yaw_max, params.search_yaw_step, params.search_scale_max,
+                        params.search_scale_step)
+    found = search_level(uav, ugv, trials, params.hypotheses_kept)
+    if not found:
+        raise RegistrationError("no overlap: the UGV grid fits nowhere inside the UAV grid")
+    return found
 
 
-def _ranked_hypotheses(ugv_grid: GridMap, dst_top: DescriptorLevel, params: MergeParams) -> list[np.ndarray]:
-    """The pre-warps (4x4, about the UGV grid centre), best first by the coherent vote of a coarse flow.
-
-    Each hypothesis warps the coarsest UGV grid, describes it (DAISY only: a cheap coarse look) and
-    matches every cell exhaustively against the UAV cells of every other row and column; flow
-    voting counts how many cells agree on one displacement.
-    """
-    top = ugv_grid
-    for _ in range(params.finest_level + params.levels - 1):
-        top = top.pooled()
-    h, w = top.shape
-    centre = np.array([top.x0 + 0.5 * (w - 1) * top.cell, top.y0 + 0.5 * (h - 1) * top.cell])
-    scored = []
-    for linear in hypotheses(params):
-        warped = top.warped(linear, centre)
-        level = _describe(warped, params, np.zeros((*warped.shape, 1), dtype=np.float32))
-        flow, cost = exhaustive_flow(level, dst_top, params.alpha, 0.0, dst_stride=2)
-        ok = cost < BAD_COST
-        votes = int(vote_flow(flow[ok], params.vote_step_m).sum()) if ok.any() else 0
-        out = np.eye(4)
-        out[:2, :2] = linear
-        out[:2, 3] = centre - linear @ centre
-        scored.append((votes, len(scored), out))
-    return [m for _, _, m in sorted(scored, key=lambda t: (-t[0], t[1]))]
+def dense_refine(uav_grid: GridMap, ugv_grid: GridMap, matrix: np.ndarray, params: MergeParams) -> np.ndarray:
+    """ECC alignment of the planar map on the ExG grids of each of ``params.dense_levels`` (coarse first)."""
+    for level in params.dense_levels:
+        uav, ugv = uav_grid, ugv_grid
+        for _ in range(level):
+            uav, ugv = uav.pooled(), ugv.pooled()
+        try:
+            matrix, _ = ecc_affine(ugv, uav, matrix)
+        except ValueError as exc:
+            raise RegistrationError(f"dense refinement failed: {exc}") from None
+    return matrix
 
 
 def _first_pass(ugv0: np.ndarray, ugv_rgb: np.ndarray, prewarps: list[np.ndarray], uav_grid: GridMap,
                 uav_xyz: np.ndarray, dst: list[DescriptorLevel], params: MergeParams,
                 rng: np.random.Generator) -> np.ndarray:
-    """The full-resolution flow fit of each kept pre-warp; the one most matches agree with wins."""
+    """The local flow fit from each kept pre-warp; the one most matches agree with wins."""
     best, best_support = None, -1
     for prewarp in prewarps:
         try:
-            fit, (src, dst_pts) = _flow_fit(ugv0, ugv_rgb, prewarp, uav_grid, uav_xyz, dst, None, params, rng)
+            fit, (src, dst_pts) = _flow_fit(ugv0, ugv_rgb, prewarp, uav_grid, uav_xyz, dst, params.rewarp_offset_m,
+                                            params, rng)
         except RegistrationError:
             continue
         support = int((np.linalg.norm(apply(fit, src) - dst_pts, axis=1) < params.inlier_m).sum())
