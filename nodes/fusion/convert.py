@@ -82,8 +82,8 @@ def dem_layer(msg: Any, layer: str = "elevation") -> GridMapLayer:
 
 
 def gps(msg: Any, frame: LocalFrame | None, tf: dict[str, gtsam.Pose3]
-        ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """(t, antenna position in map, covariance 3x3 [m²], lever arm in base_link) of a NavSatFix."""
+        ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, int]:
+    """(t, antenna position in map, covariance 3x3 [m²], lever arm in base_link, NavSatStatus) of a NavSatFix."""
     if frame is None:
         raise BadInput("gps_no_datum", "no /map/datum yet")
     if int(msg.status.status) < 0:
@@ -99,7 +99,7 @@ def gps(msg: Any, frame: LocalFrame | None, tf: dict[str, gtsam.Pose3]
     if not np.all(np.linalg.eigvalsh(cov) > 0):
         raise BadInput("gps_bad_covariance", "covariance not positive definite")
     lever = sensor_pose(msg.header.frame_id, tf, "gps").translation()
-    return stamp_s(msg), np.array([float(e), float(n), float(u)]), cov, lever
+    return stamp_s(msg), np.array([float(e), float(n), float(u)]), cov, lever, int(msg.status.status)
 
 
 def _pose_of(p: Any) -> tuple[np.ndarray, np.ndarray]:

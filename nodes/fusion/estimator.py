@@ -39,9 +39,10 @@ def _lerp(a: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
 
 
 def _lerp_gps(a: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
-    """Positions interpolated, the larger of the two covariances kept."""
+    """Positions interpolated, the larger of the two covariances (and its correlation time) kept."""
     out = _lerp(a, b, w)
-    out[3:12] = a[3:12] if np.trace(a[3:12].reshape(3, 3)) >= np.trace(b[3:12].reshape(3, 3)) else b[3:12]
+    worse = a if np.trace(a[3:12].reshape(3, 3)) >= np.trace(b[3:12].reshape(3, 3)) else b
+    out[3:12], out[15] = worse[3:12], worse[15]
     return out
 
 
@@ -62,7 +63,7 @@ class NodeData:
     t: float
     wo: np.ndarray                  # x, y, yaw of wheel odometry (odom frame)
     dist: float                     # signed wheel travel since the previous node
-    gps: np.ndarray | None = None   # antenna position (3), covariance (9), lever arm (3)
+    gps: np.ndarray | None = None   # antenna position (3), covariance (9), lever arm (3), error tau (1)
     vo: np.ndarray | None = None    # base_link pose in the VO frame: x, y, z, qx, qy, qz, qw
     up: np.ndarray | None = None    # IMU 'up' direction in base_link
     scan: np.ndarray | None = None  # LiDAR points in base_link (N x 3)
@@ -147,15 +148,18 @@ class MultiCueEstimator:
                 return False
         return True
 
-    def add_gps(self, t: float, position: np.ndarray, covariance: np.ndarray, lever_arm: np.ndarray) -> None:
-        """A GPS antenna position in the map frame [m] with its 3x3 covariance [m²]."""
+    def add_gps(self, t: float, position: np.ndarray, covariance: np.ndarray, lever_arm: np.ndarray,
+                status: int = 2) -> None:
+        """A GPS antenna position in the map frame [m] with its 3x3 covariance [m²] and NavSatStatus
+        (2 RTK fixed, 1 RTK float, 0 standalone/PPP: selects the error correlation time)."""
         cov = np.asarray(covariance, dtype=float).reshape(3, 3)
         if not self._plausible("gps", position, cov, lever_arm):
             return
         if not np.all(np.linalg.eigvalsh(0.5 * (cov + cov.T)) > 0):
             self.counters["gps_bad_covariance"] += 1
             return
-        self._push("gps", t, np.concatenate([np.asarray(position, float), cov.ravel(), np.asarray(lever_arm, float)]))
+        self._push("gps", t, np.concatenate([np.asarray(position, float), cov.ravel(), np.asarray(lever_arm, float),
+                                             [self.p.gps_tau_s(int(status))]]))
         self._process()
 
     def add_visual_odom(self, t: float, position: np.ndarray, quat: np.ndarray) -> None:
@@ -365,8 +369,9 @@ class MultiCueEstimator:
         else:
             self._binary_factors(prev, nd, lin, graph)
         if nd.gps is not None:
-            self._add_factor(graph, F.gps_factor(X(k), nd.gps[:3], nd.gps[3:12].reshape(3, 3), nd.gps[12:15],
-                                                 p.gps_kernel, p.gps_kernel_k), "gps")
+            scale = F.gps_information_scale(nd.gps[15], nd.t - prev.t if prev is not None else p.max_gap_s)
+            self._add_factor(graph, F.gps_factor(X(k), nd.gps[:3], scale * nd.gps[3:12].reshape(3, 3),
+                                                 nd.gps[12:15], p.gps_kernel, p.gps_kernel_k), "gps")
         if nd.up is not None:
             self._add_factor(graph, F.attitude_factor(X(k), nd.up, p.imu_sigma_rad), "imu")
         elif "imu" not in self.cues:   # a ground robot stands near level: weak prior instead of the IMU

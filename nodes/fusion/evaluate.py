@@ -74,7 +74,7 @@ def raw_gps_rmse(records: list[tuple[str, Any]], truth: Truth) -> float:
             feeder.feed(kind, msg)
         elif kind == "gps":
             try:
-                t, pos, _, lever = convert.gps(msg, feeder.frame, feeder.tf)
+                t, pos, _, lever, _ = convert.gps(msg, feeder.frame, feeder.tf)
             except convert.BadInput:
                 continue
             if truth.t[0] <= t <= truth.t[-1]:
@@ -119,7 +119,7 @@ def run_ekf(records: list[tuple[str, Any]]) -> dict[str, Any]:
                 feeder.feed(kind, msg)
                 continue
             if kind == "gps":
-                t, pos, cov, lever = convert.gps(msg, feeder.frame, feeder.tf)
+                t, pos, cov, lever, _ = convert.gps(msg, feeder.frame, feeder.tf)
                 ekf.gps(t, pos, cov, lever)
             elif kind == "imu":
                 t, up = convert.imu_up(msg, feeder.tf)

@@ -93,6 +93,18 @@ def gps_factor(k: int, position: np.ndarray, covariance: np.ndarray, lever_arm: 
     return gtsam.GPSFactorArm(k, np.asarray(position, dtype=float), np.asarray(lever_arm, dtype=float), model)
 
 
+def gps_information_scale(tau_s: float, dt_s: float) -> float:
+    """Covariance inflation of a fix whose error is Gauss-Markov with correlation time ``tau_s``.
+
+    At the low frequencies the graph averages over, such an error is white noise of spectral
+    density 2 sigma² tau, so one fix per node interval ``dt_s`` carries the information of
+    variance sigma² * 2 tau / dt (never less than sigma²): S(0) = 2 sigma² tau.
+    """
+    if tau_s <= 0.0:
+        return 1.0
+    return max(1.0, 2.0 * tau_s / max(dt_s, 1e-3))
+
+
 def attitude_factor(k: int, gravity_up_body: np.ndarray, sigma_rad: float) -> gtsam.AttitudeFactorPose3:
     """IMU roll and pitch only: the measured 'up' direction in the body frame must map to map +z."""
     up = np.asarray(gravity_up_body, dtype=float)

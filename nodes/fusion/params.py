@@ -34,7 +34,7 @@ class FusionParams:
     latency_s: float = 0.5               # wait this long (wheel-odometry time) for the other sensors
     max_gap_s: float = 1.0               # longest gap between two samples that are interpolated
     max_speed_m_s: float = 5.0           # a wheel-odometry step faster than this is a jump (refused)
-    wo_sigma_xy: float = 0.02
+    wo_sigma_xy: float = 0.06            # wheel slip and scale error (~3.5 % systematic): weak in distance
     wo_sigma_yaw: float = 0.01
     vo_sigma_rot: float = 0.01
     vo_sigma_xy: float = 0.02
@@ -46,6 +46,11 @@ class FusionParams:
     amm_sigma_tilt_rad: float = 0.02
     gps_kernel: str = "cauchy"
     gps_kernel_k: float = 2.0
+    # Correlation time of the GPS error per NavSatStatus (RTK fixed, RTK float, standalone/PPP) [s];
+    # 0 = white. A fix's covariance is inflated by 2 tau / dt between nodes (gps_information_scale).
+    gps_tau_fix_s: float = 0.0
+    gps_tau_float_s: float = 0.0
+    gps_tau_standalone_s: float = 20.0
     imu_sigma_rad: float = 0.01
     level_sigma_rad: float = 0.1         # roll/pitch prior of a ground robot when the IMU cue is off
     dem_sigma_m: float = 1.0
@@ -67,11 +72,21 @@ class FusionParams:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and value > 0 and value < float("inf")):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        for name in ("gps_tau_fix_s", "gps_tau_float_s", "gps_tau_standalone_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and 0 <= value < float("inf")):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if self.gps_kernel not in ("huber", "cauchy", "none"):
             raise ValueError(f"gps_kernel must be 'huber', 'cauchy' or 'none', got {self.gps_kernel!r}")
         for name in ("mrf_min_gap_nodes", "mrf_rows", "lidar_every", "lidar_accumulate", "batch_passes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+
+    def gps_tau_s(self, status: int) -> float:
+        """Correlation time of the GPS error for a NavSatStatus (2 RTK fixed, 1 float, 0 standalone)."""
+        if status >= 2:
+            return self.gps_tau_fix_s
+        return self.gps_tau_float_s if status == 1 else self.gps_tau_standalone_s
 
     @property
     def cue_set(self) -> frozenset[str]:

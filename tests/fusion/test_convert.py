@@ -29,8 +29,9 @@ def _fix(**kw: float) -> object:
 
 
 def test_gps_to_map_with_lever_arm() -> None:
-    t, pos, cov, lever = convert.gps(_fix(), FRAME, TF)
+    t, pos, cov, lever, status = convert.gps(_fix(), FRAME, TF)
     assert t == 5.0
+    assert status == 2
     np.testing.assert_allclose(pos, [1.0, 2.0, 3.0], atol=1e-6)
     np.testing.assert_allclose(np.diag(cov), [0.02**2, 0.02**2, 0.05**2])
     np.testing.assert_allclose(lever, [0.7, 0.0, 1.6])

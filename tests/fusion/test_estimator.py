@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gtsam
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -77,6 +78,10 @@ def test_params_validation() -> None:
         FusionParams(node_spacing_m=-1.0)
     with pytest.raises(ValueError, match="gps_kernel"):
         FusionParams(gps_kernel="tukey")
+    with pytest.raises(ValueError, match="gps_tau_standalone_s"):
+        FusionParams(gps_tau_standalone_s=-1.0)
+    p = FusionParams(gps_tau_fix_s=1.0, gps_tau_float_s=2.0, gps_tau_standalone_s=3.0)
+    assert [p.gps_tau_s(s) for s in (2, 1, 0)] == [1.0, 2.0, 3.0]
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +98,28 @@ def feed(est: MultiCueEstimator, run: Run, cov_scale: float = 1.0) -> None:
             gi += 1
         est.add_imu(t, run.gt_up[i])
         est.add_wheel_odom(t, *run.wo[i])
+
+
+def test_gps_status_selects_the_correlation_inflation(run: Run) -> None:
+    """A standalone fix (status 0) enters with its covariance times 2 tau / dt, an RTK fix as reported."""
+    variances = {}
+    for status in (0, 2):
+        est = MultiCueEstimator(FusionParams(cues="gps,wo", gps_kernel="none", gps_tau_standalone_s=20.0))
+        gi = 0
+        for i, t in enumerate(run.t):
+            while gi < len(run.gps_t) and run.gps_t[gi] <= t:
+                est.add_gps(run.gps_t[gi], run.gps[gi], np.eye(3) * 0.01, run.lever, status)
+                gi += 1
+            est.add_wheel_odom(t, *run.wo[i])
+        gps = [est.graph.at(i) for i in range(est.graph.size()) if isinstance(est.graph.at(i), gtsam.GPSFactorArm)]
+        key = gps[10].keys()[0]
+        k = gtsam.Symbol(key).index()
+        values = gtsam.Values()
+        values.insert(key, est.pose(k))
+        r = np.asarray(gps[10].unwhitenedError(values))
+        variances[status] = (0.5 * float(r @ r) / gps[10].error(values), est.stamps[k] - est.stamps[k - 1])
+    assert variances[2][0] == pytest.approx(0.01)
+    assert variances[0][0] == pytest.approx(0.01 * 2 * 20.0 / variances[0][1])
 
 
 def rmse(run: Run, stamps: np.ndarray, xyz: np.ndarray) -> float:

@@ -121,6 +121,13 @@ def test_gps_factor_with_lever_arm_and_robust_kernel() -> None:
         F.gps_factor(K1, antenna, cov, lever, "tukey-ish", 2.0)
 
 
+def test_gps_information_scale_of_a_correlated_error() -> None:
+    assert F.gps_information_scale(0.0, 0.5) == 1.0                   # white error: as reported
+    assert F.gps_information_scale(20.0, 0.5) == pytest.approx(80.0)  # 2 tau / dt
+    assert F.gps_information_scale(20.0, 1.0) == pytest.approx(40.0)  # sparser nodes: less inflation
+    assert F.gps_information_scale(0.1, 0.5) == 1.0                   # never more information than reported
+
+
 def test_attitude_factor_roll_pitch_only() -> None:
     up_body = P1.rotation().matrix().T @ np.array([0.0, 0.0, 1.0])
     f = F.attitude_factor(K1, up_body, 0.01)
