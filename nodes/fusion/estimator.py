@@ -115,6 +115,7 @@ class MultiCueEstimator:
         self.nodes: list[NodeData] = []
         self.poses = np.zeros((0, 12))         # latest estimate of every node: rotation (9), translation (3)
         self.stamps: list[float] = []
+        self.arrival_xyz: list[np.ndarray] = []   # each node's position right after the update that added it
         self.t0: float | None = None
         self.update_ms: list[float] = []
         self.graph = gtsam.NonlinearFactorGraph()   # every built-in factor ever added (for the batch)
@@ -322,6 +323,7 @@ class MultiCueEstimator:
             self.poses = np.vstack([self.poses, np.zeros((max(256, len(new)), 12))])
         self._window_first = k_last - len(est) + 1
         self.poses[self._window_first:k_last + 1] = est
+        self.arrival_xyz.extend(self.poses[n.k, 9:12].copy() for n in new)
         self.update_ms.append(1e3 * (time.process_time() - start))
         if not np.all(np.isfinite(est)):
             raise FloatingPointError("the smoother estimate became non-finite")
@@ -462,7 +464,8 @@ class MultiCueEstimator:
         return np.asarray(self.smoother.marginalCovariance(X(self.nodes[-1].k)))
 
     def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
-        """Stamps (N,) and latest estimates (N, 12) of every node."""
+        """Stamps (N,) and latest estimates (N, 12) of every node: for a node that left the window its
+        estimate when it left (the fixed-lag smoother's output), for the nodes still inside the current one."""
         return np.asarray(self.stamps), self.poses[:len(self.nodes)].copy()
 
     # ------------------------------------------------------------------ batch

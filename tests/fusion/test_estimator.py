@@ -138,6 +138,9 @@ def test_multi_cue_graph_beats_raw_gps(run: Run) -> None:
     assert np.all(np.abs(steps - 0.3) < 0.03)   # one node per 0.3 m of wheel travel
     gps_rmse = np.sqrt(3) * run.gps_sigma
     sliding = rmse(run, stamps, poses[:, 9:])
+    assert len(est.arrival_xyz) == len(stamps)
+    np.testing.assert_allclose(est.arrival_xyz[-1], poses[-1, 9:])   # the newest node has only its arrival
+    assert rmse(run, stamps, np.asarray(est.arrival_xyz)) > sliding   # smoothing in the window helps
     batch_poses, n_factors, _ = est.batch()
     batch = rmse(run, stamps, batch_poses[:, 9:])
     assert sliding < 0.5 * gps_rmse
