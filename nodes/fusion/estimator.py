@@ -50,6 +50,11 @@ def _lerp_pose(a: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
     return np.concatenate([_lerp(a[:3], b[:3], w), quat_slerp(a[3:], b[3:], w)])
 
 
+def _lerp_planar(a: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
+    """Wheel-odometry (x, y, yaw) interpolated, yaw along the shorter way."""
+    return np.array([*_lerp(a[:2], b[:2], w), a[2] + w * _wrap(b[2] - a[2])])
+
+
 def _lerp_unit(a: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
     v = _lerp(a, b, w)
     return v / np.linalg.norm(v)
@@ -107,6 +112,7 @@ class MultiCueEstimator:
             self.lidar_registration = LidarCue(self.p.lidar_accumulate, self.p.lidar_voxel_m,
                                                self.p.lidar_max_corr_m)
         self._trigger = DistanceTrigger(self.p.node_spacing_m)
+        self._scan_t, self._scan_k = -np.inf, -self.p.lidar_every   # the last scan given to a node
         self._pending: list[tuple[float, np.ndarray, float]] = []
         self._travel = 0.0
         self._last_wo: np.ndarray | None = None
@@ -221,6 +227,9 @@ class MultiCueEstimator:
     def _ready(self, t: float, now: float) -> bool:
         if now - t > self.p.latency_s:
             return True
+        scan_t = self.streams["lidar"].last_t
+        if "lidar" in self.cues and abs(scan_t - t) <= 0.5 * self.p.max_gap_s and scan_t > now:
+            return False   # the wheels must pass a nearby scan's stamp to move the scan into the node
         return all(self.streams[s].last_t >= t for s in ("gps", "vo", "imu", "lidar") if s in self.cues)
 
     def _gather(self, t: float, wo: np.ndarray, dist: float) -> NodeData:
@@ -233,13 +242,26 @@ class MultiCueEstimator:
             nd.vo = self.streams["vo"].at(t, gap, _lerp_pose)
         if "imu" in self.cues:
             nd.up = self.streams["imu"].at(t, gap, _lerp_unit)
-        if "lidar" in self.cues and k % self.p.lidar_every == 0:
-            found = self.streams["lidar"].nearest(t, 0.5 * gap)
-            nd.scan = None if found is None else found[1]
+        if "lidar" in self.cues and k - self._scan_k >= self.p.lidar_every:
+            nd.scan = self._scan_at(nd)
         for name, value in (("gps", nd.gps), ("vo", nd.vo), ("imu", nd.up)):
             if name in self.cues and value is None:
                 self.counters[f"{name}_missing_at_node"] += 1
         return nd
+
+    def _scan_at(self, nd: NodeData) -> np.ndarray | None:
+        """The nearest unused LiDAR scan within max_gap_s / 2 of node ``nd``, moved into the node's
+        base_link by the wheel odometry between the scan stamp and the node stamp."""
+        found = self.streams["lidar"].nearest(nd.t, 0.5 * self.p.max_gap_s)
+        if found is None or found[0] <= self._scan_t:
+            return None
+        wo_scan = self.streams["wo"].at(found[0], self.p.max_gap_s, _lerp_planar)
+        if wo_scan is None:
+            self.counters["lidar_no_odometry"] += 1
+            return None
+        self._scan_t, self._scan_k = found[0], nd.k
+        scan_in_node = planar_delta(nd.wo, wo_scan)
+        return found[1] @ scan_in_node.rotation().matrix().T + scan_in_node.translation()
 
     def _process(self) -> list[int]:
         now = self.streams["wo"].last_t

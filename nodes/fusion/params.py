@@ -59,7 +59,7 @@ class FusionParams:
     mrf_radius_m: float = 1.5            # neighbours of other rows searched within this distance
     mrf_min_gap_nodes: int = 10          # nodes closer in sequence are not 'another row'
     mrf_rows: int = 2                    # nearest node of at most this many other passes
-    lidar_every: int = 5                 # register a scan every this many nodes
+    lidar_every: int = 5                 # at most one scan node every this many nodes
     lidar_accumulate: int = 5            # scans accumulated (with VO / odometry) into a submap
     lidar_voxel_m: float = 0.1
     lidar_max_corr_m: float = 0.3

@@ -212,3 +212,18 @@ def test_bad_input_never_poisons_the_estimate(run: Run, events: list[tuple[int, 
     assert np.all(np.isfinite(poses))
     gt = np.column_stack([np.interp(stamps, run.t, run.gt_xyz[:, i]) for i in range(3)])
     assert np.max(np.linalg.norm(poses[:, 9:] - gt, axis=1)) < 1.0
+
+
+def test_scan_goes_to_the_nearest_node_moved_by_odometry() -> None:
+    """A scan stamped between nodes is attached to the nearest node, shifted by the wheel motion in between."""
+    est = MultiCueEstimator(FusionParams(cues="wo,lidar", lidar_every=2))
+    wall = np.column_stack([np.full(30, 5.0), np.linspace(-1, 1, 30), np.linspace(0, 1, 30)])
+    scans = {2.03: wall, 2.3: wall, 6.01: wall}          # 2.3 s: its near nodes are used or too close
+    for t in np.arange(0.0, 10.0, 0.05):
+        est.add_wheel_odom(float(t), 0.5 * float(t), 0.0, 0.0)
+        for ts in [ts for ts in scans if t < ts <= t + 0.05]:
+            est.add_lidar(ts, scans.pop(ts))
+    scan_nodes = [n for n in est.nodes if n.scan is not None]
+    assert [round(n.t, 2) for n in scan_nodes] == [1.8, 6.0]
+    np.testing.assert_allclose(scan_nodes[0].scan[:, 0], 5.0 + 0.5 * (2.03 - 1.8), atol=1e-6)
+    np.testing.assert_allclose(scan_nodes[1].scan[:, 1:], wall[:, 1:], atol=1e-9)
