@@ -8,7 +8,15 @@ import numpy as np
 import open3d as o3d
 
 from nodes.merging.cpd import cpd_affine
-from nodes.merging.pipeline import MergeParams, check_cloud, crop_near, register_clouds, subsample, vegetation
+from nodes.merging.pipeline import (
+    MergeParams,
+    RegistrationError,
+    check_cloud,
+    crop_near,
+    register_clouds,
+    subsample,
+    vegetation,
+)
 
 reg = o3d.pipelines.registration
 
@@ -26,13 +34,27 @@ def icp(uav_xyz, uav_rgb, ugv_xyz, ugv_rgb, params: MergeParams) -> np.ndarray:
     return np.asarray(result.transformation)
 
 
+CPD_MARGIN_M = 0.3  # CPD alone sees the UAV vegetation within this of the UGV cloud's initial footprint
+
+
 def cpd_only(uav_xyz, uav_rgb, ugv_xyz, ugv_rgb, params: MergeParams) -> np.ndarray:
-    """Affine CPD on the vegetation points alone, from the initial guess (no flow initialization)."""
-    uav_xyz, uav_rgb = crop_near(*check_cloud("UAV", uav_xyz, uav_rgb, params.min_points), ugv_xyz, params)
+    """Affine CPD on the vegetation points alone, from the initial guess (no flow initialization).
+
+    The UAV points are those within CPD_MARGIN_M of the initial UGV footprint (with the whole
+    reachable UAV map the mixture is dominated by points the UGV never saw and the scale explodes),
+    and the EM starts at the variance of our refinement, (inlier_m / 3)^2: from the data variance
+    (CPD's default) the affine EM shrank or stretched the patch by ~35 % even from a 5 cm error.
+    """
+    uav_xyz, uav_rgb = check_cloud("UAV", uav_xyz, uav_rgb, params.min_points)
+    lo, hi = ugv_xyz[:, :2].min(axis=0) - CPD_MARGIN_M, ugv_xyz[:, :2].max(axis=0) + CPD_MARGIN_M
+    near = np.all((uav_xyz[:, :2] >= lo) & (uav_xyz[:, :2] <= hi), axis=1)
     rng = np.random.default_rng(params.seed)
-    fixed, moving = vegetation(uav_xyz, uav_rgb, params), vegetation(ugv_xyz, ugv_rgb, params)
+    fixed, moving = vegetation(uav_xyz[near], uav_rgb[near], params), vegetation(ugv_xyz, ugv_rgb, params)
+    if len(fixed) < 3 or len(moving) < 3:
+        raise RegistrationError(f"CPD alone: too little vegetation ({len(moving)} UGV, {len(fixed)} UAV points)")
     n = params.cpd_points
-    return cpd_affine(subsample(fixed, n, rng), subsample(moving, n, rng), init=np.eye(4)).matrix
+    return cpd_affine(subsample(fixed, n, rng), subsample(moving, n, rng), init=np.eye(4),
+                      sigma2=(params.inlier_m / 3) ** 2).matrix
 
 
 def fpfh_ransac(uav_xyz, uav_rgb, ugv_xyz, ugv_rgb, params: MergeParams) -> np.ndarray:

@@ -27,15 +27,17 @@ def _sample(image: np.ndarray, grid: GridMap, xy: np.ndarray) -> np.ndarray:
 
 
 def ecc_affine(template: GridMap, image: GridMap, matrix: np.ndarray, iterations: int = 30,
-               tol_m: float = 1e-4) -> tuple[np.ndarray, float]:
+               tol_m: float = 1e-4, border_m: float = 0.12) -> tuple[np.ndarray, float]:
     """Refine the planar part of ``matrix`` (4x4, template frame -> image frame) by maximizing the
     zero-mean normalized correlation of the template cells with the image sampled at their mapped
     positions (ECC Gauss-Newton with the photometric scale lambda); returns (matrix, final ZNCC).
 
     The height row of ``matrix`` is kept. Stops when the update moves no template corner by more
-    than ``tol_m``.
+    than ``tol_m``. Template cells within ``border_m`` of an empty cell are left out: their Gaussian
+    average is one-sided (3 sigma of the grid map), which biases the scale.
     """
-    ys, xs = np.nonzero(template.valid)
+    inner = ndimage.binary_erosion(template.valid, iterations=max(1, round(border_m / template.cell)))
+    ys, xs = np.nonzero(inner)
     pts = np.column_stack([template.x0 + xs * template.cell, template.y0 + ys * template.cell])
     centre = pts.mean(axis=0)
     local = pts - centre
