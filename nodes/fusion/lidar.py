@@ -3,9 +3,10 @@
 Every ``lidar_every`` nodes the scan of node j is registered (point-to-plane ICP) against the
 submap of the ``lidar_accumulate`` previous scan nodes, put into the frame of the latest of
 them, node i, with the current (odometry/VO driven) estimates. The initial guess is the
-estimated relative pose; the factor's information is open3d's alignment information divided
-by the point noise variance and thinned to ``INFO_POINTS`` effective points (neighbouring LiDAR
-points are far from independent).
+estimated relative pose; the factor's information is that of the point-to-plane residuals of the
+final correspondences (``point_to_plane_information``) divided by the point noise variance and
+thinned to ``INFO_POINTS`` effective points (neighbouring LiDAR points are far from independent),
+plus a floor of 1 (sigma 1 m / 1 rad) that keeps directions the scene does not observe free.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ if TYPE_CHECKING:
 POINT_SIGMA_M = 0.05
 INFO_POINTS = 200
 MIN_FITNESS = 0.3
+INFO_FLOOR = 1.0   # information added to every direction (sigma 1 m / 1 rad)
 
 
 def _cloud(points: np.ndarray, voxel: float) -> o3d.geometry.PointCloud:
@@ -48,11 +50,24 @@ def register(source: np.ndarray, target: np.ndarray, guess: np.ndarray, voxel: f
         o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=30))
     if result.fitness < MIN_FITNESS:
         return None
-    info = o3d.pipelines.registration.get_information_matrix_from_point_clouds(
-        src, tgt, max_corr, result.transformation)
-    n = max(len(result.correspondence_set), 1)
-    info = np.asarray(info) * min(1.0, INFO_POINTS / n) / POINT_SIGMA_M**2
-    return np.asarray(result.transformation), info, float(result.fitness)
+    pairs = np.asarray(result.correspondence_set)
+    transform = np.asarray(result.transformation)
+    info = point_to_plane_information(np.asarray(src.points)[pairs[:, 0]], np.asarray(tgt.normals)[pairs[:, 1]],
+                                      transform[:3, :3])
+    info = info * min(1.0, INFO_POINTS / max(len(pairs), 1)) + np.eye(6) * INFO_FLOOR
+    return transform, info, float(result.fitness)
+
+
+def point_to_plane_information(points: np.ndarray, normals_target: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """Information (rot, trans order) of the point-to-plane residuals r = n . (T p - q) / sigma.
+
+    With m = R^T n the target normal in the source frame, dr/d(tangent) = [(p x m)^T, m^T]: a
+    smooth, flat terrain gives almost no information along x, y and yaw, as it should
+    (open3d's own information matrix is point-to-point and claims all six).
+    """
+    m = normals_target @ rotation
+    jac = np.hstack([np.cross(points, m), m])
+    return jac.T @ jac / POINT_SIGMA_M**2
 
 
 class LidarCue:

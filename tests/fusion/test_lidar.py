@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
+import pytest
 
 from nodes.fusion.lidar import register
 from nodes.fusion.mapping import VoxelMap
@@ -38,6 +39,20 @@ def test_icp_recovers_known_motion_with_information() -> None:
     assert abs(est.rotation().yaw() - 0.03) < 0.005
     assert fitness > 0.8
     assert np.all(np.linalg.eigvalsh(0.5 * (info + info.T)) > 0)
+
+
+def test_flat_ground_informs_only_z_roll_pitch() -> None:
+    """Point-to-plane information of a flat field: z, roll, pitch observed; x, y, yaw only the floor."""
+    rng = np.random.default_rng(2)
+    ground = np.column_stack([rng.uniform(-10, 10, 6000), rng.uniform(-10, 10, 6000), rng.normal(0, 0.003, 6000)])
+    found = register(ground + np.array([0.0, 0.0, 0.05]), ground, np.eye(4), 0.2, 0.5)
+    assert found is not None
+    transform, info, _ = found
+    assert transform[2, 3] == pytest.approx(-0.05, abs=0.01)
+    diag = np.diag(info)               # rot x, y, z, trans x, y, z
+    assert min(diag[[0, 1, 5]]) > 1e3 * max(diag[[2, 3, 4]])
+    assert max(diag[[3, 4]]) < 5.0     # x, y: the floor (1) plus what the normals' noise lets through
+    assert diag[2] < 50.0              # yaw: sigma > 0.14 rad
 
 
 def test_icp_refuses_unrelated_clouds() -> None:
