@@ -110,7 +110,7 @@ class MultiCueEstimator:
             from nodes.fusion.lidar import LidarCue  # open3d is imported only when the cue is on
 
             self.lidar_registration = LidarCue(self.p.lidar_accumulate, self.p.lidar_voxel_m,
-                                               self.p.lidar_max_corr_m)
+                                               self.p.lidar_max_corr_m, self.p.lidar_gate_m, self.p.lidar_gate_rad)
         self._trigger = DistanceTrigger(self.p.node_spacing_m)
         self._scan_t, self._scan_k = -np.inf, -self.p.lidar_every   # the last scan given to a node
         self._pending: list[tuple[float, np.ndarray, float]] = []

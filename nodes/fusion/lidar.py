@@ -7,6 +7,9 @@ estimated relative pose; the factor's information is that of the point-to-plane 
 final correspondences (``point_to_plane_information``) divided by the point noise variance and
 thinned to ``INFO_POINTS`` effective points (neighbouring LiDAR points are far from independent),
 plus a floor of 1 (sigma 1 m / 1 rad) that keeps directions the scene does not observe free.
+Like the VO failure detection, an alignment that moves the guess by more than ``lidar_gate_m`` /
+``lidar_gate_rad`` is refused (counted ``lidar_disagrees``): on a weakly structured field ICP
+slides into wrong minima along the unobserved directions.
 """
 
 from __future__ import annotations
@@ -73,8 +76,9 @@ def point_to_plane_information(points: np.ndarray, normals_target: np.ndarray, r
 class LidarCue:
     """Keeps the recent scan nodes and makes the registration factor of each new scan node."""
 
-    def __init__(self, accumulate: int, voxel_m: float, max_corr_m: float) -> None:
+    def __init__(self, accumulate: int, voxel_m: float, max_corr_m: float, gate_m: float, gate_rad: float) -> None:
         self.voxel_m, self.max_corr_m = voxel_m, max_corr_m
+        self.gate_m, self.gate_rad = gate_m, gate_rad
         self.recent: deque[tuple[int, np.ndarray]] = deque(maxlen=accumulate)
 
     def factors(self, est: MultiCueEstimator, nd: NodeData, guesses: dict[int, gtsam.Pose3]
@@ -91,6 +95,9 @@ class LidarCue:
             found = register(nd.scan, submap, guess, self.voxel_m, self.max_corr_m)
             if found is None:
                 est.counters["lidar_rejected"] += 1
+            elif F.vo_failed(gtsam.Pose3(guess).between(gtsam.Pose3(found[0])), 0.0, 0.0, 0.0, self.gate_m,
+                             self.gate_rad):
+                est.counters["lidar_disagrees"] += 1   # ICP moved away from the odometry: a wrong minimum
             else:
                 transform, info, _ = found
                 out.append(F.lidar_factor(gtsam.symbol("x", i), gtsam.symbol("x", nd.k),

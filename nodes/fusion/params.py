@@ -9,7 +9,7 @@ POSITIVE = (
     "node_spacing_m", "window_s", "latency_s", "max_gap_s", "max_speed_m_s", "wo_sigma_xy", "wo_sigma_yaw",
     "vo_sigma_rot", "vo_sigma_xy", "vo_sigma_z", "amm_sigma_lateral_m", "amm_sigma_z_m", "amm_sigma_tilt_rad",
     "gps_kernel_k", "imu_sigma_rad", "level_sigma_rad", "dem_sigma_m", "mrf_sigma_m", "mrf_radius_m", "lidar_voxel_m",
-    "lidar_max_corr_m", "init_distance_m",
+    "lidar_max_corr_m", "lidar_gate_m", "lidar_gate_rad", "init_distance_m",
 )
 
 
@@ -63,6 +63,8 @@ class FusionParams:
     lidar_accumulate: int = 5            # scans accumulated (with VO / odometry) into a submap
     lidar_voxel_m: float = 0.1
     lidar_max_corr_m: float = 0.3
+    lidar_gate_m: float = 0.1            # ICP correction of the odometry guess beyond this: refused
+    lidar_gate_rad: float = 0.02
     init_distance_m: float = 2.0         # GPS track length used to align odometry to the map
     batch_passes: int = 1                # LM runs, DEM/MRF relinearized before each
 
