@@ -50,9 +50,7 @@ def upsample_nearest(plane: np.ndarray, stride: int, shape: tuple[int, int]) -> 
     """Repeat each pixel ``stride`` x ``stride`` times and crop to ``shape``."""
     if stride == 1:
         return plane[: shape[0], : shape[1]]
-    h, w = plane.shape
-    blocks = np.broadcast_to(plane[:, None, :, None], (h, stride, w, stride))
-    return blocks.reshape(h * stride, w * stride)[: shape[0], : shape[1]]
+    return plane.repeat(stride, axis=0).repeat(stride, axis=1)[: shape[0], : shape[1]]
 
 
 def ndvi_table(threshold: float) -> np.ndarray:
