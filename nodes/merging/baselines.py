@@ -53,8 +53,11 @@ def cpd_only(uav_xyz, uav_rgb, ugv_xyz, ugv_rgb, params: MergeParams) -> np.ndar
     if len(fixed) < 3 or len(moving) < 3:
         raise RegistrationError(f"CPD alone: too little vegetation ({len(moving)} UGV, {len(fixed)} UAV points)")
     n = params.cpd_points
-    return cpd_affine(subsample(fixed, n, rng), subsample(moving, n, rng), init=np.eye(4),
-                      sigma2=(params.inlier_m / 3) ** 2).matrix
+    try:
+        return cpd_affine(subsample(fixed, n, rng), subsample(moving, n, rng), init=np.eye(4),
+                          sigma2=(params.inlier_m / 3) ** 2).matrix
+    except ValueError as exc:
+        raise RegistrationError(str(exc)) from None
 
 
 def fpfh_ransac(uav_xyz, uav_rgb, ugv_xyz, ugv_rgb, params: MergeParams) -> np.ndarray:

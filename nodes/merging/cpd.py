@@ -53,6 +53,9 @@ def cpd_affine(fixed: np.ndarray, moving: np.ndarray, init: np.ndarray | None = 
         p1 = p.sum(dim=1)
         np_ = float(p1.sum())
         keep = p1 > 1e-9
+        if int(keep.sum()) < 3:
+            raise ValueError(f"CPD: {int(keep.sum())} moving points have any fixed point within reach "
+                             f"(sigma {np.sqrt(sigma2):.3f} m): the clouds do not overlap from this start")
         px = p @ x  # (M, 3)
         virtual = px[keep] / p1[keep, None]
         matrix = fit(moving[keep.numpy()], virtual.double().numpy(), p1[keep].double().numpy())

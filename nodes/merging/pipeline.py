@@ -1,7 +1,9 @@
 """AgriColMap registration of a UGV map cloud into a UAV map cloud (thesis chapter 4).
 
-grid maps -> descriptor pyramids -> coarse-to-fine flow -> flow voting -> affine fit (eq. 4.4)
--> affine CPD on vegetation points.
+grid maps -> global ZNCC search of heading, directional scale and translation (``search``) ->
+descriptor pyramids -> local coarse-to-fine flow from the best pre-warps -> flow voting -> affine fit
+(eq. 4.4) -> re-warped second flow pass -> affine CPD on vegetation points -> ECC on the ExG grids
+(``dense``).
 """
 
 from __future__ import annotations
@@ -321,7 +323,10 @@ def _refine(uav_xyz, uav_rgb, ugv0, ugv_rgb, fit: np.ndarray, params: MergeParam
     moving, fixed = subsample(ugv_veg, params.cpd_points, rng), subsample(fixed, params.cpd_points, rng)
     if len(moving) < 3 or len(fixed) < 3:
         raise RegistrationError(f"too little vegetation for the refinement: {len(moving)} UGV, {len(fixed)} UAV points")
-    return cpd_affine(fixed, moving, init=fit, sigma2=radius ** 2).matrix
+    try:
+        return cpd_affine(fixed, moving, init=fit, sigma2=radius ** 2).matrix
+    except ValueError as exc:
+        raise RegistrationError(f"refinement failed: {exc}") from None
 
 
 def _residual(uav_xyz, uav_rgb, ugv0, ugv_rgb, matrix, params: MergeParams, rng) -> float:

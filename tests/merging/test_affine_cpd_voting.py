@@ -68,3 +68,10 @@ def test_voting_rejects_bad_arguments():
     with pytest.raises(ValueError, match=r"\(N, 2\)"):
         vote_flow(np.zeros((3, 3)), 0.1)
     assert vote_flow(np.zeros((0, 2)), 0.1).shape == (0,)
+
+
+def test_cpd_says_when_the_clouds_are_out_of_reach():
+    rng = np.random.default_rng(1)
+    fixed = rng.uniform(0, 1, (200, 3))
+    with pytest.raises(ValueError, match="do not overlap"):
+        cpd_affine(fixed, fixed + np.array([50.0, 0.0, 0.0]), sigma2=0.05 ** 2)
