@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import fields
 from pathlib import Path
 
 from agrigraph.cli import Commands, print_json
@@ -15,7 +16,26 @@ def _eval_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=("batch", "sliding"), default="batch")
     parser.add_argument("--baseline", choices=("ekf",), default=None, help="evaluate the EKF baseline instead")
     parser.add_argument("--window-s", type=float, default=None, help="sliding-window lag [s]")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="override one FusionParams field (repeatable), e.g. gps_tau_standalone_s=0")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+
+
+def param_overrides(items: list[str]) -> dict[str, object]:
+    """``NAME=VALUE`` strings -> FusionParams keyword arguments, typed like the field's default."""
+    defaults = {f.name: f.default for f in fields(FusionParams)}
+    out: dict[str, object] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in defaults or name == "cues":
+            raise SystemExit(f"eval localization: --param wants NAME=VALUE with NAME a FusionParams field "
+                             f"(not cues), got {item!r}")
+        kind = type(defaults[name])
+        try:
+            out[name] = kind(text)
+        except ValueError:
+            raise SystemExit(f"eval localization: --param {name} needs a {kind.__name__}, got {text!r}") from None
+    return out
 
 
 def run_eval(args: argparse.Namespace) -> int:
@@ -25,7 +45,10 @@ def run_eval(args: argparse.Namespace) -> int:
     if not args.recording.is_file():
         raise SystemExit(f"eval localization: no such recording {args.recording}")
     extra = {} if args.window_s is None else {"window_s": args.window_s}
+    extra.update(param_overrides(args.param))
     result = evaluate(args.recording, FusionParams(cues=args.cues, **extra), args.mode, args.baseline)
+    if extra:
+        result["params"] = extra
     if args.json:
         print_json(result)
     else:

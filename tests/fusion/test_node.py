@@ -82,3 +82,13 @@ def test_eval_localization_json(short_recording: Path, capsys: pytest.CaptureFix
                          "--json"]) == 0
     ekf = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert ekf["method"] == "ekf" and np.isfinite(ekf["rmse_m"])
+
+
+def test_eval_param_overrides_are_typed_and_checked() -> None:
+    from nodes.fusion.cli import param_overrides
+
+    assert param_overrides(["gps_tau_standalone_s=0", "lidar_every=3", "gps_kernel=huber"]) == {
+        "gps_tau_standalone_s": 0.0, "lidar_every": 3, "gps_kernel": "huber"}
+    for bad in ("no_such_field=1", "lidar_every=2.5", "cues=gps,wo", "wo_sigma_xy"):
+        with pytest.raises(SystemExit, match="--param"):
+            param_overrides([bad])
