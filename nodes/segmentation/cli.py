@@ -58,6 +58,8 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
                    help="per-band random gain in augmentation (default 0.05; synthetic-to-real: 0.25)")
     p.add_argument("--loss", default="ce", choices=("ce", "lovasz"),
                    help="pixel net loss: weighted cross entropy, or that + Lovasz-softmax (default ce)")
+    p.add_argument("--vote", action="store_true",
+                   help="pixel net: label each plant blob with its pixels' majority class at inference")
     p.add_argument("--mix", nargs="+", type=float, help="sampling weight of each --data folder (default: equal)")
     p.add_argument("--limit", nargs="+", type=int,
                    help="use at most N images of each --data folder (chosen with --seed; 0 = all)")
@@ -95,7 +97,7 @@ def run_train(args: argparse.Namespace) -> int:
     kind = "blob" if args.model == "blob" else "pixel"
     cfg = TrainConfig(kind=kind, layout=args.layout, epochs=args.epochs, steps=args.steps, batch=args.batch,
                       crop=args.crop, width=args.width, factor=args.factor, seed=args.seed,
-                      band_jitter=args.band_jitter, threads=args.threads, loss=args.loss)
+                      band_jitter=args.band_jitter, threads=args.threads, loss=args.loss, vote=args.vote)
     checkpoint = args.out.with_suffix(".ckpt")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     bar = progress(range(cfg.epochs), total=cfg.epochs, desc=f"train {args.model}")
@@ -142,6 +144,8 @@ def add_eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default="pixel", help=f"{', '.join(MODEL_NAMES)} or a weights file")
     p.add_argument("--mode", default="blob", choices=("blob", "grid", "dense"),
                    help="for blob models: blob voting, plain cNet grid labels, or cNet on every pixel")
+    p.add_argument("--vote", action=argparse.BooleanOptionalAction, default=None,
+                   help="pixel models: blob voting on/off (default: as stored with the weights)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     _add_selection(p)
@@ -157,11 +161,13 @@ def run_eval(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads)
     fmt = args.format or datasets.detect_format(args.data)
-    model = load(args.model, mode=args.mode)
+    model = load(args.model, mode=args.mode, vote=args.vote)
     ids = _ids(args.data, fmt, args, held_out=True)
     samples = (datasets.load(args.data, fmt, model.layout, [i])[0] for i in ids)
     result = evaluate(model, progress(samples, total=len(ids), desc="eval"), blobs=isinstance(model, BlobSegmenter))
     result.update({"model": str(args.model), "ids": ids, "format": fmt})
+    if not isinstance(model, BlobSegmenter):
+        result["vote"] = model.vote
     if args.json:
         print_json(result)
     else:

@@ -80,15 +80,17 @@ class PixelSegmenter:
 
     With ``ndvi_gate`` (layouts with red and NIR) full-resolution pixels whose NDVI is not
     above the gate are soil: the network's half-resolution borders are cut to the plants.
+    With ``vote`` every connected plant blob of the network's output takes the majority
+    class of its pixels (thesis Algorithm 1 applied to the pixel net's probabilities).
     """
 
-    def __init__(self, net: PixelNet, layout: str, ndvi_gate: float | None = None) -> None:
+    def __init__(self, net: PixelNet, layout: str, ndvi_gate: float | None = None, vote: bool = False) -> None:
         self.net = net.eval()
         self.layout = layout
         bands = check_layout(layout)
         if ndvi_gate is not None and not {"r", "nir"} <= set(bands):
             raise ValueError(f"an NDVI gate needs red and NIR bands; layout {layout!r} has {bands}")
-        self.ndvi_gate = ndvi_gate
+        self.ndvi_gate, self.vote = ndvi_gate, vote
         self._gate_table = None if ndvi_gate is None else ndvi_table(ndvi_gate)
 
     @torch.inference_mode()
@@ -97,7 +99,11 @@ class PixelSegmenter:
         check_image(image, self.net.in_channels)
         logits = self.net(to_tensor(image))
         labels = argmax3(logits)[0].numpy()
-        score = torch.softmax(logits, dim=1).amax(dim=1)[0].numpy()
+        probs = torch.softmax(logits, dim=1)[0]
+        score = probs.amax(dim=0).numpy()
+        if self.vote:
+            labels, blob_score = blob_vote(labels > 0, probs.numpy())   # thesis Algorithm 1
+            score = np.where(labels > 0, blob_score, score)
         s = self.net.out_stride
         labels = upsample_nearest(labels, s, image.shape[:2])
         if self._gate_table is not None:
@@ -238,7 +244,7 @@ def save(path: Path, model: PixelSegmenter | BlobSegmenter, meta: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     if isinstance(model, PixelSegmenter):
         blob = {"kind": "pixel", "config": model.net.config(), "state": model.net.state_dict(),
-                "ndvi_gate": model.ndvi_gate}
+                "ndvi_gate": model.ndvi_gate, "vote": model.vote}
     else:
         blob = {"kind": "blob", "params": vars(model.params),
                 "snet": model.snet.state_dict(), "cnet": model.cnet.state_dict(),
@@ -246,8 +252,11 @@ def save(path: Path, model: PixelSegmenter | BlobSegmenter, meta: dict) -> None:
     torch.save({**blob, "layout": model.layout, "meta": meta}, path)
 
 
-def load(name_or_path: str | Path, mode: str = "blob") -> PixelSegmenter | BlobSegmenter:
-    """A segmenter from a shipped model name (``pixel``, ``blob``, ``pixel-synth``) or a weights file."""
+def load(name_or_path: str | Path, mode: str = "blob", vote: bool | None = None) -> PixelSegmenter | BlobSegmenter:
+    """A segmenter from a shipped model name (``pixel``, ``blob``, ``pixel-synth``) or a weights file.
+
+    ``mode``: blob models' labelling; ``vote``: pixel models' blob voting (None: as stored).
+    """
     path = WEIGHTS_DIR / f"{name_or_path}.pt" if str(name_or_path) in MODEL_NAMES else Path(name_or_path)
     if not path.is_file():
         raise FileNotFoundError(f"no weights at {path} (train them with `agrigraph train segmentation`)")
@@ -255,7 +264,8 @@ def load(name_or_path: str | Path, mode: str = "blob") -> PixelSegmenter | BlobS
     if blob["kind"] == "pixel":
         net = PixelNet(**blob["config"])
         net.load_state_dict(blob["state"])
-        return PixelSegmenter(net, blob["layout"], blob.get("ndvi_gate"))
+        return PixelSegmenter(net, blob["layout"], blob.get("ndvi_gate"),
+                              bool(blob.get("vote", False)) if vote is None else vote)
     if blob["kind"] == "blob":
         s_net, c_net = snet(blob["in_channels"]), cnet(blob["in_channels"])
         s_net.load_state_dict(blob["snet"])

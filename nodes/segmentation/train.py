@@ -43,6 +43,7 @@ class TrainConfig:
     threads: int = 1
     band_jitter: float = 0.05    # per-band gain augmentation (larger for synthetic-to-real)
     loss: str = "ce"             # pixel net: "ce" or "lovasz" (ce + Lovasz-softmax, losses.py)
+    vote: bool = False           # pixel net: blob voting at inference (stored with the weights)
 
     def __post_init__(self) -> None:
         if self.kind not in ("pixel", "blob"):
@@ -148,7 +149,7 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     _fit(list(net.parameters()), loss_fn, cfg, checkpoint, lambda: {"state": net.state_dict()}, report)
     bands = check_layout(cfg.layout)
     gate = ndvi_gate(sources, cfg.layout) if {"r", "nir"} <= set(bands) else None
-    return PixelSegmenter(net.eval(), cfg.layout, gate)
+    return PixelSegmenter(net.eval(), cfg.layout, gate, cfg.vote)
 
 
 def ndvi_gate(sources: list[list[Sample]], layout: str, keep: float = 0.99) -> float:

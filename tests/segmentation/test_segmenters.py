@@ -80,3 +80,39 @@ def test_ndvi_table_equals_the_float_formula():
     with np.errstate(invalid="ignore", divide="ignore"):
         ref = (nir - red) / (nir + red) > 0.2
     np.testing.assert_array_equal(ndvi_gate_mask(image, "rnir", ndvi_table(0.2)), ref)
+
+
+class _FixedLogits(torch.nn.Module):
+    """Stands in for a PixelNet: fixed half-resolution logits (isolates the voting step)."""
+
+    in_channels, out_stride = 2, 2
+
+    def __init__(self, classes: np.ndarray) -> None:
+        super().__init__()
+        self.logits = torch.nn.functional.one_hot(torch.from_numpy(classes).long(), 3).permute(2, 0, 1)[None] * 5.0
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.logits
+
+
+def test_pixel_vote_makes_each_blob_one_class(tmp_path):
+    image = _image()                                   # plant at rows 20:40, cols 30:60
+    image[50:60, 10:20] = (30, 200)                    # a second plant
+    classes = np.zeros((35, 45), np.int64)
+    classes[10:20, 15:30] = 1                          # plant 1: crop ...
+    classes[10:13, 15:20] = 2                          # ... with a few weed pixels
+    classes[25:30, 5:10] = 2                           # plant 2: weed ...
+    classes[25, 5] = 1                                 # ... one crop pixel
+    net = _FixedLogits(classes)
+    before = PixelSegmenter(net, "rnir", ndvi_gate=0.3).segment(image)
+    after = PixelSegmenter(net, "rnir", ndvi_gate=0.3, vote=True).segment(image)
+    assert set(np.unique(before.labels[20:40, 30:60])) == {1, 2}      # mixed before voting
+    np.testing.assert_array_equal(after.labels > 0, before.labels > 0)  # voting changes classes, not extent
+    assert (after.labels[20:40, 30:60] == 1).all() and (after.labels[50:60, 10:20] == 2).all()
+    assert after.score[25, 35] == pytest.approx(before.score[30, 40] * (1 - 15 / 150), rel=0.05)
+
+
+def test_vote_is_stored_with_the_weights(tmp_path):
+    voted = PixelSegmenter(PixelNet(2, width=4), "rnir", ndvi_gate=0.3, vote=True)
+    save(tmp_path / "v.pt", voted, {"command": "x"})
+    assert load(tmp_path / "v.pt").vote and not load(tmp_path / "v.pt", vote=False).vote
