@@ -101,12 +101,14 @@ def pinnate_leaves(
     length: np.ndarray, leaflet_length: np.ndarray, leaflet_width: np.ndarray, heading: np.ndarray,
     elevation: float, bend_std: float, curl: float, rng: np.random.Generator, *, pairs: int = 5,
     rachis_width: np.ndarray | float = 0.0012, leaflet_angle: float = 0.9, order: int = 1,
-    origin: np.ndarray | None = None,
+    origin: np.ndarray | None = None, blade: str = "linear",
 ) -> list[Leaf]:
     """K compound leaves: rachis chains with ``pairs`` leaflet pairs (carrot, chamomile-like weeds).
 
     Leaflets shrink towards the tip, the last joint carries one terminal leaflet. With
-    ``order=2`` every leaflet is itself pinnate (the feathery, finely divided look).
+    ``order=2`` every leaflet is itself pinnate (the feathery, finely divided look). The
+    last-order segments have the width profile ``blade`` (``linear`` needles, ``spatulate``
+    wedge-shaped lobes as in carrot and parsley).
     """
     length, leaflet_length, leaflet_width, heading, rachis_width = np.broadcast_arrays(
         *(np.atleast_1d(np.asarray(v, float)) for v in (length, leaflet_length, leaflet_width, heading,
@@ -133,8 +135,8 @@ def pinnate_leaves(
     if order >= 2:
         parts += pinnate_leaves(sub_len, sub_len * 0.45, leaflet_width[rachis] * 0.6, head, elevation * 0.5,
                                 bend_std, curl * 0.5, rng, pairs=3, rachis_width=rachis_width[rachis] * 0.6,
-                                leaflet_angle=leaflet_angle, order=order - 1, origin=base)
+                                leaflet_angle=leaflet_angle, order=order - 1, origin=base, blade=blade)
     else:
-        parts += simple_leaves(sub_len, leaflet_width[rachis] * scale**0.5, "linear", head, elevation * 0.3,
+        parts += simple_leaves(sub_len, leaflet_width[rachis] * scale**0.5, blade, head, elevation * 0.3,
                                bend_std, curl * 0.3, rng, n_links=4, origin=base)
     return parts

@@ -42,13 +42,13 @@ class SpeciesLook:
 
 SPECIES: dict[str, SpeciesLook] = {
     "sugar_beet": SpeciesLook((0.012, 0.14), (2, 12), 3, (0.055, 0.16, 0.045, 0.48), True),
-    "carrot": SpeciesLook((0.012, 0.07), (2, 7), 2, (0.04, 0.15, 0.04, 0.44), True),
+    "carrot": SpeciesLook((0.008, 0.045), (3, 8), 2, (0.04, 0.15, 0.04, 0.44), True),
     "soybean": SpeciesLook((0.015, 0.08), (3, 15), 2, (0.05, 0.17, 0.05, 0.5), True),
     "wheat": SpeciesLook((0.03, 0.18), (2, 8), 1, (0.06, 0.16, 0.05, 0.45), True),
     "capsella": SpeciesLook((0.008, 0.06), (4, 14), 2, (0.06, 0.16, 0.05, 0.5), False),
     "galium": SpeciesLook((0.004, 0.018), (2, 5), 1, (0.06, 0.15, 0.05, 0.46), False),
     "grass": SpeciesLook((0.02, 0.14), (1, 5), 1, (0.07, 0.15, 0.05, 0.42), False),
-    "matricaria": SpeciesLook((0.01, 0.05), (3, 10), 2, (0.06, 0.16, 0.05, 0.5), False),
+    "matricaria": SpeciesLook((0.015, 0.09), (3, 9), 2, (0.06, 0.16, 0.05, 0.5), False),
 }
 
 
@@ -77,13 +77,13 @@ def _leaves(species: str, length: np.ndarray, heading: np.ndarray, growth: float
     if species == "sugar_beet":
         return simple_leaves(length, length * rng.uniform(0.5, 0.65, k), "ovate", heading,
                              rng.uniform(0.35, 0.8, k), 0.06, rng.uniform(0.04, 0.1, k), rng)
-    if species == "carrot":  # feathery compound leaves; the first (cotyledon) leaves are simple
-        if growth < 0.12:
+    if species == "carrot":  # compact, parsley-like compound leaves with wedge-shaped lobes (CWFID);
+        if growth < 0.12:  # the first (cotyledon) leaves are simple
             return simple_leaves(length, length * 0.12, "linear", heading, 0.5, 0.08, 0.08, rng, n_links=6)
-        return pinnate_leaves(length, length * 0.42, length * rng.uniform(0.06, 0.1, k), heading,
-                              float(rng.uniform(0.3, 0.6)), 0.12, 0.06, rng, pairs=int(rng.integers(3, 6)),
-                              rachis_width=np.maximum(0.0008, length * 0.025), leaflet_angle=rng.uniform(0.6, 1.0),
-                              order=2 if growth > 0.55 else 1)
+        return pinnate_leaves(length, length * 0.5, length * rng.uniform(0.2, 0.3, k), heading,
+                              float(rng.uniform(0.3, 0.6)), 0.12, 0.06, rng, pairs=int(rng.integers(2, 5)),
+                              rachis_width=np.maximum(0.0008, length * 0.025), leaflet_angle=rng.uniform(0.7, 1.1),
+                              order=2 if growth > 0.25 else 1, blade="spatulate")
     if species == "soybean":  # trifoliate: leaflets in threes around each petiole direction
         spread = np.repeat(heading[::3], 3)[:k] + np.tile([-0.45, 0.0, 0.45], k)[:k]
         return simple_leaves(length, length * rng.uniform(0.5, 0.6, k), "ovate", spread,
@@ -91,10 +91,10 @@ def _leaves(species: str, length: np.ndarray, heading: np.ndarray, growth: float
     if species == "wheat":  # upright tillers of long narrow blades
         return simple_leaves(length, length * rng.uniform(0.04, 0.06, k), "linear", heading,
                              rng.uniform(0.8, 1.3, k), 0.08, rng.uniform(0.05, 0.12, k), rng, n_links=12)
-    if species == "matricaria":  # chamomile-like weed: finely divided, twice pinnate
-        return pinnate_leaves(length, length * 0.35, length * 0.06, heading, 0.25, 0.15, 0.05, rng,
-                              pairs=int(rng.integers(4, 7)), rachis_width=length * 0.05, leaflet_angle=1.0,
-                              order=2 if growth > 0.3 else 1)
+    if species == "matricaria":  # chamomile-like weed: sprawling, from needle-like to feathery segments
+        return pinnate_leaves(length, length * 0.45, length * rng.uniform(0.03, 0.08, k), heading, 0.25, 0.25,
+                              0.05, rng, pairs=int(rng.integers(3, 7)), rachis_width=length * 0.03,
+                              leaflet_angle=0.8, order=2 if growth > 0.35 else 1)
     if species == "capsella":  # rosette; young leaves are entire, later ones lobed
         lobes = 0 if growth < 0.3 else int(rng.integers(2, 5))
         return simple_leaves(length, length * rng.uniform(0.3, 0.45, k), "spatulate", heading,

@@ -111,7 +111,7 @@ def sample_scene(config: SynthConfig, seed: int, index: int) -> Scene:
         else:
             x, y = rng.uniform(cx - half_x, cx + half_x), rng.uniform(cy - half_y, cy + half_y)
         species = names[rng.choice(len(names), p=np.array(list(mix.values())) / sum(mix.values()))]
-        growth = rng.uniform(*config.weed_growth) * (0.4 if species == "sugar_beet" else 1.0)  # seedlings
+        growth = rng.uniform(*config.weed_growth) * (0.15 if species == "sugar_beet" else 1.0)  # CWFID-sized seedlings
         plants.append(PlantInstance(species, float(x), float(y), float(growth),
                                     float(rng.uniform(0, 2 * np.pi)), int(rng.integers(2**31)), False))
     light = Light(sun_azimuth=float(rng.uniform(0, 2 * np.pi)), sun_elevation=float(rng.uniform(0.6, 1.4)),
