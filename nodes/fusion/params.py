@@ -53,7 +53,7 @@ class FusionParams:
     gps_tau_standalone_s: float = 20.0
     imu_sigma_rad: float = 0.01
     level_sigma_rad: float = 0.1         # roll/pitch prior of a ground robot when the IMU cue is off
-    dem_sigma_m: float = 2.5            # DEM error ~1 m but correlated over its 10 m cells: weaker per node
+    dem_sigma_m: float = 1.0            # the DEM's metre-level error (2.5 m measured: see docs, scan)
     base_height_m: float = 0.0           # height of base_link above the terrain
     mrf_sigma_m: float = 0.05
     mrf_radius_m: float = 1.5            # neighbours of other rows searched within this distance
