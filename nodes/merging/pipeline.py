@@ -2,8 +2,7 @@
 
 grid maps -> global ZNCC search of heading, directional scale and translation (``search``) ->
 descriptor pyramids -> local coarse-to-fine flow from the best pre-warps -> flow voting -> affine fit
-(eq. 4.4) -> re-warped second flow pass -> affine CPD on vegetation points -> ECC on the ExG grids
-(``dense``).
+(eq. 4.4) -> affine CPD on vegetation points -> ECC on the ExG grids (``dense``).
 """
 
 from __future__ import annotations
@@ -39,7 +38,7 @@ class MergeParams:
     finest_level: int = 2  # matching starts at cell_m * 2**finest_level
     levels: int = 2  # pyramid levels used by the flow
     max_offset_m: float = 5.5  # largest initial translation error searched (bounds the UAV map crop)
-    rewarp_offset_m: float = 0.4  # search radius of the local flow passes (cloud pre-warped)
+    flow_search_m: float = 0.4  # search radius of the local flow from each pre-warp
     search_level: int = 2  # the global search runs on cells of cell_m * 2**search_level
     search_yaw_max: float = 0.2  # headings searched: +-search_yaw_max [rad] ...
     search_yaw_step: float = 0.05  # ... in steps of this
@@ -56,8 +55,9 @@ class MergeParams:
     cpd_points: int = 1000
     min_points: int = 500
     min_inliers: int = 40
-    min_inlier_fraction: float = 0.2  # of the second pass' matches agreeing with the result
+    min_inlier_fraction: float = 0.2  # of the flow's matches agreeing with the result
     max_residual_m: float = 0.08
+    min_zncc: float = 0.25  # ZNCC of the ExG grids under the result (ECC; correct wheat results: ~0.5)
     modality: str = "exg_height"  # or "rgb": DAISY on the RGB grid, no geometric term
     seed: int = 0
 
@@ -78,6 +78,7 @@ class Registration:
     status: str
     inliers: int
     residual_m: float
+    zncc: float  # of the UGV ExG grid with the UAV ExG grid under the result (finest ECC level)
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
@@ -188,19 +189,23 @@ def register_clouds(uav_xyz: np.ndarray, uav_rgb: np.ndarray | None, ugv_xyz: np
     ugv_grid = grid_map(ugv0, ugv_rgb, params)
     found = global_search(uav_grid, ugv_grid, params)
     timings["search"] = time.perf_counter() - t0 - sum(timings.values())
-    fit = _first_pass(ugv0, ugv_rgb, [c.matrix for c in found], uav_grid, uav_xyz, dst, params, rng)
-    fit, (src_pts, dst_pts) = _flow_fit(ugv0, ugv_rgb, fit, uav_grid, uav_xyz, dst, params.rewarp_offset_m,
-                                        params, rng)
+    fit, (src_pts, dst_pts), prewarp = _best_flow_fit(ugv0, ugv_rgb, [c.matrix for c in found], uav_grid,
+                                                      uav_xyz, dst, params, rng)
     timings["flow_voting_fit"] = time.perf_counter() - t0 - sum(timings.values())
-    refined = _refine(uav_xyz, uav_rgb, ugv0, ugv_rgb, fit, params, rng)
+    starts, failures = {}, []
+    try:
+        starts["cpd"] = _refine(uav_xyz, uav_rgb, ugv0, ugv_rgb, fit, params, rng)
+    except RegistrationError as exc:
+        failures.append(str(exc))
     timings["cpd"] = time.perf_counter() - t0 - sum(timings.values())
-    refined = dense_refine(uav_grid, ugv_grid, refined, params)
+    starts["search"] = np.vstack([prewarp[:2], fit[2:]])  # the search's planar map, the flow fit's terrain
+    refined, zncc = _dense_best(uav_grid, ugv_grid, starts, failures, params)
     timings["ecc"] = time.perf_counter() - t0 - sum(timings.values())
     agree = np.linalg.norm(apply(refined, src_pts) - dst_pts, axis=1) < params.inlier_m
     residual = _residual(uav_xyz, uav_rgb, ugv0, ugv_rgb, refined, params, rng)
     timings["total"] = time.perf_counter() - t0
-    status, ok = _verdict(refined, int(agree.sum()), float(agree.mean()), residual, params)
-    return Registration(refined @ init, ok, status, int(agree.sum()), residual, timings)
+    status, ok = _verdict(refined, int(agree.sum()), float(agree.mean()), residual, zncc, params)
+    return Registration(refined @ init, ok, status, int(agree.sum()), residual, zncc, timings)
 
 
 def global_search(uav_grid: GridMap, ugv_grid: GridMap, params: MergeParams) -> list[Candidate]:
@@ -218,33 +223,59 @@ def global_search(uav_grid: GridMap, ugv_grid: GridMap, params: MergeParams) -> 
     return found
 
 
-def dense_refine(uav_grid: GridMap, ugv_grid: GridMap, matrix: np.ndarray, params: MergeParams) -> np.ndarray:
-    """ECC alignment of the planar map on the ExG grids of each of ``params.dense_levels`` (coarse first)."""
+def dense_refine(uav_grid: GridMap, ugv_grid: GridMap, matrix: np.ndarray,
+                 params: MergeParams) -> tuple[np.ndarray, float]:
+    """ECC alignment of the planar map on the ExG grids of each of ``params.dense_levels`` (coarse first);
+    (matrix, ZNCC on the finest level)."""
+    zncc = 0.0
     for level in params.dense_levels:
         uav, ugv = uav_grid, ugv_grid
         for _ in range(level):
             uav, ugv = uav.pooled(), ugv.pooled()
         try:
-            matrix, _ = ecc_affine(ugv, uav, matrix)
+            matrix, zncc = ecc_affine(ugv, uav, matrix)
         except ValueError as exc:
             raise RegistrationError(f"dense refinement failed: {exc}") from None
-    return matrix
+    return matrix, zncc
 
 
-def _first_pass(ugv0: np.ndarray, ugv_rgb: np.ndarray, prewarps: list[np.ndarray], uav_grid: GridMap,
+def _dense_best(uav_grid: GridMap, ugv_grid: GridMap, starts: dict[str, np.ndarray], failures: list[str],
+                params: MergeParams) -> tuple[np.ndarray, float]:
+    """ECC from each start (the CPD result, the search's pre-warp); the one of highest final ZNCC.
+
+    The DAISY flow can leave the search's placement (measured: soybean, a 0.5 m / 37 % slip of the
+    flow fit from a 2 cm search result), so both are refined and the ZNCC, the criterion of the
+    search and of ECC, decides.
+    """
+    best: tuple[np.ndarray, float] | None = None
+    for name, start in starts.items():
+        try:
+            matrix, zncc = dense_refine(uav_grid, ugv_grid, start, params)
+        except RegistrationError as exc:
+            failures.append(f"{name}: {exc}")
+            continue
+        if best is None or zncc > best[1]:
+            best = (matrix, zncc)
+    if best is None:
+        raise RegistrationError("; ".join(failures))
+    return best
+
+
+def _best_flow_fit(ugv0: np.ndarray, ugv_rgb: np.ndarray, prewarps: list[np.ndarray], uav_grid: GridMap,
                 uav_xyz: np.ndarray, dst: list[DescriptorLevel], params: MergeParams,
-                rng: np.random.Generator) -> np.ndarray:
-    """The local flow fit from each kept pre-warp; the one most matches agree with wins."""
+                   rng: np.random.Generator) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """The local flow fit from each kept pre-warp; the one most matches agree with wins:
+    (fit, its matches, its pre-warp)."""
     best, best_support = None, -1
     for prewarp in prewarps:
         try:
-            fit, (src, dst_pts) = _flow_fit(ugv0, ugv_rgb, prewarp, uav_grid, uav_xyz, dst, params.rewarp_offset_m,
-                                            params, rng)
+            fit, matches = _flow_fit(ugv0, ugv_rgb, prewarp, uav_grid, uav_xyz, dst, params.flow_search_m,
+                                     params, rng)
         except RegistrationError:
             continue
-        support = int((np.linalg.norm(apply(fit, src) - dst_pts, axis=1) < params.inlier_m).sum())
+        support = int((np.linalg.norm(apply(fit, matches[0]) - matches[1], axis=1) < params.inlier_m).sum())
         if support > best_support:
-            best, best_support = fit, support
+            best, best_support = (fit, matches, prewarp), support
     if best is None:
         raise RegistrationError("no pre-warp hypothesis gave a coherent flow")
     return best
@@ -339,7 +370,7 @@ def _residual(uav_xyz, uav_rgb, ugv0, ugv_rgb, matrix, params: MergeParams, rng)
     return float(np.median(dist))
 
 
-def _verdict(matrix: np.ndarray, inliers: int, fraction: float, residual: float,
+def _verdict(matrix: np.ndarray, inliers: int, fraction: float, residual: float, zncc: float,
              params: MergeParams) -> tuple[str, bool]:
     try:
         _, scales = polar_2d(matrix[:2, :2])
@@ -351,6 +382,8 @@ def _verdict(matrix: np.ndarray, inliers: int, fraction: float, residual: float,
         return f"low confidence: {fraction:.2f} of the matches agree < {params.min_inlier_fraction}", False
     if residual > params.max_residual_m:
         return f"low confidence: residual {residual:.3f} m > {params.max_residual_m} m", False
+    if zncc < params.min_zncc:
+        return f"low confidence: ExG correlation {zncc:.2f} < {params.min_zncc}", False
     if scales.min() < 0.5 or scales.max() > 2.0:
         return f"implausible scale {scales.round(3).tolist()}", False
     return "ok", True
