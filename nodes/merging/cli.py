@@ -153,10 +153,12 @@ def run_register(args: argparse.Namespace) -> int:
             print(f"error: {exc}", file=sys.stderr)
         return 2
     out = {"matrix": result.matrix.ravel().tolist(), "inliers": result.inliers, "residual_m": result.residual_m,
-           "success": result.success, "status": result.status, "runtime_s": result.timings_s["total"]}
+           "zncc": result.zncc, "success": result.success, "status": result.status,
+           "runtime_s": result.timings_s["total"]}
     if args.json:
         print_json(out)
     else:
-        print(f"{result.status}: {result.inliers} inliers, residual {result.residual_m:.3f} m")
+        print(f"{result.status}: {result.inliers} inliers, residual {result.residual_m:.3f} m, "
+              f"ExG correlation {result.zncc:.2f}")
         print(np.array2string(result.matrix, precision=5, suppress_small=True))
     return 0 if result.success else 1

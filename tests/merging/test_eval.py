@@ -45,3 +45,36 @@ def test_correct_applies_the_three_thesis_thresholds():
     assert not correct(planar(3.0, 1.0, 0.1, 1.03), truth, c)
     mirrored = np.diag([1.0, -1.0, 1.0, 1.0])
     assert not correct(mirrored, truth, c)
+
+
+def test_eval_refuses_a_bad_condition_grid(capsys):
+    from agrigraph.cli.main import main
+
+    assert main(["eval", "registration", "--dt", "1,x", "--baselines", ""]) == 2
+    assert "--dt must be comma-separated numbers" in capsys.readouterr().err
+    assert main(["eval", "registration", "--scale-err", "0,1.2", "--baselines", ""]) == 2
+    assert "scale errors < 1" in capsys.readouterr().err
+
+
+def test_scene_cache_stores_and_reloads_the_rendered_clouds(tmp_path, monkeypatch):
+    from nodes.merging import evaluate
+    from nodes.sim.clouds import PatchCloud
+
+    rng = np.random.default_rng(0)
+    cloud = PatchCloud(rng.normal(size=(50, 3)), rng.integers(0, 255, (50, 3), dtype=np.uint8),
+                       rng.integers(0, 3, 50, dtype=np.uint8), planar(1.0, 2.0, 0.1))
+    renders = []
+
+    def fake_render(config, index):
+        renders.append(index)
+        return evaluate.Scene(cloud, cloud, (0.0, 3.0, 0.0, 3.0))
+
+    monkeypatch.setattr(evaluate, "make_scene", fake_render)
+    config = evaluate.field_config("wheat", 3)
+    first = evaluate.cached_scene(config, 1, tmp_path)
+    again = evaluate.cached_scene(config, 1, tmp_path)
+    assert renders == [1] and len(list(tmp_path.glob("scene-wheat-3-1-*.npz"))) == 1
+    assert np.array_equal(again.ugv.xyz, first.ugv.xyz) and np.array_equal(again.uav.rgb, first.uav.rgb)
+    assert np.array_equal(again.uav.map_from_cloud, cloud.map_from_cloud) and again.ugv_rect == (0.0, 3.0, 0.0, 3.0)
+    evaluate.cached_scene(evaluate.field_config("wheat", 4), 1, tmp_path)  # another world: rendered
+    assert renders == [1, 1]
