@@ -58,6 +58,8 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
                    help="per-band random gain in augmentation (default 0.05; synthetic-to-real: 0.25)")
     p.add_argument("--loss", default="ce", choices=("ce", "lovasz"),
                    help="pixel net loss: weighted cross entropy, or that + Lovasz-softmax (default ce)")
+    p.add_argument("--ignore-ndvi", type=float,
+                   help="pixel net: leave unlabelled pixels with NDVI above this out of the loss (skipped plants)")
     p.add_argument("--vote", action="store_true",
                    help="pixel net: label each plant blob with its pixels' majority class at inference")
     p.add_argument("--mix", nargs="+", type=float, help="sampling weight of each --data folder (default: equal)")
@@ -97,7 +99,8 @@ def run_train(args: argparse.Namespace) -> int:
     kind = "blob" if args.model == "blob" else "pixel"
     cfg = TrainConfig(kind=kind, layout=args.layout, epochs=args.epochs, steps=args.steps, batch=args.batch,
                       crop=args.crop, width=args.width, factor=args.factor, seed=args.seed,
-                      band_jitter=args.band_jitter, threads=args.threads, loss=args.loss, vote=args.vote)
+                      band_jitter=args.band_jitter, threads=args.threads, loss=args.loss, vote=args.vote,
+                      ignore_ndvi=args.ignore_ndvi)
     checkpoint = args.out.with_suffix(".ckpt")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     bar = progress(range(cfg.epochs), total=cfg.epochs, desc=f"train {args.model}")

@@ -6,6 +6,7 @@ import torch
 from torch.nn import functional as F
 
 LOSSES = ("ce", "lovasz")
+IGNORE = 255  # label of pixels that no loss term sees
 
 
 def lovasz_grad(errors_sorted_truth: torch.Tensor) -> torch.Tensor:
@@ -19,11 +20,13 @@ def lovasz_grad(errors_sorted_truth: torch.Tensor) -> torch.Tensor:
     return jaccard
 
 
-def lovasz_softmax(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+def lovasz_softmax(logits: torch.Tensor, labels: torch.Tensor, ignore: int = IGNORE) -> torch.Tensor:
     """Mean over the classes present in the batch of the Lovasz extension of 1 - IoU
-    (Berman et al. 2018) for N x K x H x W logits and N x H x W labels."""
+    (Berman et al. 2018) for N x K x H x W logits and N x H x W labels (``ignore`` left out)."""
     probs = torch.softmax(logits, dim=1).permute(0, 2, 3, 1).reshape(-1, logits.shape[1])
     flat = labels.reshape(-1)
+    keep = flat != ignore
+    probs, flat = probs[keep], flat[keep]
     losses = []
     for c in range(logits.shape[1]):
         truth = (flat == c).float()
@@ -38,8 +41,9 @@ def lovasz_softmax(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
 
 
 def segmentation_loss(logits: torch.Tensor, labels: torch.Tensor, weight: torch.Tensor, kind: str) -> torch.Tensor:
-    """``ce``: class-weighted cross entropy; ``lovasz``: that plus the Lovasz-softmax term."""
-    ce = F.cross_entropy(logits, labels, weight=weight)
+    """``ce``: class-weighted cross entropy; ``lovasz``: that plus the Lovasz-softmax term
+    (pixels labelled ``IGNORE`` count in neither)."""
+    ce = F.cross_entropy(logits, labels, weight=weight, ignore_index=IGNORE)
     if kind == "ce":
         return ce
     if kind == "lovasz":

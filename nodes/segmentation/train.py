@@ -19,7 +19,7 @@ from torch.nn import functional as F
 from nodes.segmentation.augment import augmented_crop
 from nodes.segmentation.channels import check_layout
 from nodes.segmentation.datasets import Sample
-from nodes.segmentation.losses import LOSSES, segmentation_loss
+from nodes.segmentation.losses import IGNORE, LOSSES, segmentation_loss
 from nodes.segmentation.patchnets import PatchNet, cnet, snet
 from nodes.segmentation.pixelnet import PixelNet
 from nodes.segmentation.segmenters import BlobParams, BlobSegmenter, PixelSegmenter
@@ -44,6 +44,7 @@ class TrainConfig:
     band_jitter: float = 0.05    # per-band gain augmentation (larger for synthetic-to-real)
     loss: str = "ce"             # pixel net: "ce" or "lovasz" (ce + Lovasz-softmax, losses.py)
     vote: bool = False           # pixel net: blob voting at inference (stored with the weights)
+    ignore_ndvi: float | None = None  # pixel net: unlabelled pixels with NDVI above this are left out of the loss
 
     def __post_init__(self) -> None:
         if self.kind not in ("pixel", "blob"):
@@ -98,6 +99,19 @@ def downscale(samples: list[Sample], factor: int) -> list[Sample]:
     return out
 
 
+def ignore_unlabelled_vegetation(samples: list[Sample], threshold: float) -> list[Sample]:
+    """Samples whose unlabelled ("soil") pixels with NDVI > ``threshold`` are relabelled ``IGNORE``:
+    plants the annotators skipped (CWFID leaves some carrots of the row unlabelled) then
+    teach the network neither "soil" nor a plant class."""
+    out = []
+    for smp in samples:
+        bands = check_layout(smp.layout)
+        index = ndvi(smp.image[..., bands.index("r")], smp.image[..., bands.index("nir")])
+        labels = np.where((smp.labels == 0) & (index > threshold), IGNORE, smp.labels).astype(np.uint8)
+        out.append(Sample(smp.name, smp.image, labels, smp.layout))
+    return out
+
+
 def class_weights(sources: list[list[Sample]], n: int = 3, power: float = 0.25) -> torch.Tensor:
     """Class frequencies over all labelled pixels to the power ``-power``, mean 1."""
     counts = sum(np.bincount(s.labels.ravel(), minlength=n)[:n] for src in sources for s in src)
@@ -138,8 +152,10 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     torch.set_num_threads(cfg.threads)
     net = PixelNet(len(check_layout(cfg.layout)), width=cfg.width, factor=cfg.factor).train()
     s = net.out_stride
-    sampler = CropSampler([downscale(src, s) for src in sources], mix, np.random.default_rng(cfg.seed), cfg.band_jitter)
     weight = class_weights(sources)
+    fit_on = sources if cfg.ignore_ndvi is None else [ignore_unlabelled_vegetation(src, cfg.ignore_ndvi)
+                                                     for src in sources]
+    sampler = CropSampler([downscale(src, s) for src in fit_on], mix, np.random.default_rng(cfg.seed), cfg.band_jitter)
     size = cfg.crop // net.multiple * net.multiple // s
 
     def loss_fn() -> torch.Tensor:

@@ -68,3 +68,20 @@ def test_sampler_mix_and_downscale():
     assert x.shape == (3, 2, 16, 16) and (y == 2).all()     # weight 0 never draws source a
     with pytest.raises(ValueError, match="mix"):
         CropSampler([a, b], [-1.0, 1.0], np.random.default_rng(0))
+
+
+def test_unlabelled_vegetation_is_ignored_in_training():
+    import numpy as np
+
+    from nodes.segmentation.datasets import Sample
+    from nodes.segmentation.losses import IGNORE
+    from nodes.segmentation.train import ignore_unlabelled_vegetation
+
+    image = np.zeros((2, 3, 2), np.uint8)
+    image[..., 0], image[..., 1] = 60, 60                  # NDVI 0: soil
+    image[0, 1], image[1, 2] = (30, 200), (30, 200)          # two plant pixels (NDVI 0.74) ...
+    labels = np.zeros((2, 3), np.uint8)
+    labels[1, 2] = 2                                         # ... one annotated as weed
+    out = ignore_unlabelled_vegetation([Sample("x", image, labels, "rnir")], 0.3)[0]
+    assert out.labels.tolist() == [[0, IGNORE, 0], [0, 0, 2]]
+    assert labels[0, 1] == 0                                 # the input is not modified

@@ -29,3 +29,14 @@ def test_gradient_flows_and_unknown_kind_raises():
     assert logits.grad is not None and logits.grad.abs().sum() > 0
     with pytest.raises(ValueError, match="unknown loss"):
         segmentation_loss(logits, labels, torch.ones(3), "dice")
+
+
+def test_ignored_pixels_count_in_no_loss_term():
+    labels = torch.tensor([[[0, 1, 255, 255]]])
+    good = torch.nn.functional.one_hot(torch.tensor([[[0, 1, 0, 0]]]), 3).permute(0, 3, 1, 2).float() * 50
+    wrong = good.clone()
+    wrong[0, :, 0, 2:] = torch.tensor([0.0, 0.0, 50.0])[:, None]   # "wrong" only where ignored
+    for kind in ("ce", "lovasz"):
+        a = segmentation_loss(good, labels, torch.ones(3), kind)
+        b = segmentation_loss(wrong, labels, torch.ones(3), kind)
+        assert a.item() == pytest.approx(b.item(), abs=1e-6) and a.item() < 1e-3
