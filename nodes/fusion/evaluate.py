@@ -17,6 +17,7 @@ from nodes.fusion.geometry import rot3
 from nodes.fusion.params import FusionParams
 
 TRUTH = "/ugv/ground_truth"
+EKF_CUES = "gps,wo,imu"   # what the EKF baseline fuses (wheel twist, GPS, IMU roll/pitch)
 
 
 class EvaluationError(RuntimeError):
@@ -156,7 +157,8 @@ def evaluate(path: str | Path, params: FusionParams, mode: str = "batch", baseli
         run = run_graph(records, params, mode)
     else:
         raise ValueError(f"baseline must be 'ekf', got {baseline!r}")
-    result = {"recording": str(path), "method": baseline or f"graph-{mode}", "cues": params.cues,
+    cues = EKF_CUES if baseline == "ekf" else params.cues
+    result = {"recording": str(path), "method": baseline or f"graph-{mode}", "cues": cues,
               "nodes": run["nodes"], "factors": run["factors"]}
     result.update(metrics(run["stamps"], run["xyz"], truth, gps_rmse))
     if "arrival_xyz" in run:   # the causal online estimate (what /ugv/pose carries), not the smoother output

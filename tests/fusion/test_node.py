@@ -81,7 +81,7 @@ def test_eval_localization_json(short_recording: Path, capsys: pytest.CaptureFix
     assert commands.run(["eval", "localization", "--recording", str(short_recording), "--baseline", "ekf",
                          "--json"]) == 0
     ekf = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert ekf["method"] == "ekf" and np.isfinite(ekf["rmse_m"])
+    assert ekf["method"] == "ekf" and ekf["cues"] == "gps,wo,imu" and np.isfinite(ekf["rmse_m"])
 
 
 def test_eval_param_overrides_are_typed_and_checked() -> None:
