@@ -38,14 +38,14 @@ class MergeParams:
     finest_level: int = 2  # matching starts at cell_m * 2**finest_level
     levels: int = 2  # pyramid levels used by the flow
     max_offset_m: float = 5.5  # largest initial translation error searched (bounds the UAV map crop)
-    flow_search_m: float = 0.4  # search radius of the local flow from each pre-warp
+    flow_search_m: float = 0.4  # search radius of the local flow from the search's pre-warp
     search_level: int = 2  # the global search runs on cells of cell_m * 2**search_level
     search_yaw_max: float = 0.2  # headings searched: +-search_yaw_max [rad] ...
     search_yaw_step: float = 0.05  # ... in steps of this
     search_scale_max: float = 0.32  # one-axis scale errors searched: up to this, along map x or y ...
     search_scale_step: float = 0.06  # ... in steps of the factor 1 + this
     row_sigma_m: float = 0.3  # the global search correlates ExG minus its average along the rows over this
-    hypotheses_kept: int = 3  # best distinct pre-warps of the search given a local flow pass
+    hypotheses_kept: int = 3  # distinct places the search returns (the best starts the flow; the next: ambiguity)
     dense_levels: tuple[int, ...] = (1, 0)  # ECC refinement after CPD on cells of cell_m * 2**level
     alpha: float = 1.0  # weight of the visual cost
     beta: float = 0.5  # weight of the geometric cost
@@ -57,6 +57,7 @@ class MergeParams:
     min_inliers: int = 40
     min_inlier_fraction: float = 0.2  # of the flow's matches agreeing with the result
     max_residual_m: float = 0.08
+    max_ambiguity: float = 0.9  # refuse when the search's second-best distinct place scores this much of the best
     min_zncc: float = 0.25  # ZNCC of the ExG grids under the result (ECC; correct wheat results: ~0.5)
     modality: str = "exg_height"  # or "rgb": DAISY on the RGB grid, no geometric term
     seed: int = 0
@@ -189,8 +190,9 @@ def register_clouds(uav_xyz: np.ndarray, uav_rgb: np.ndarray | None, ugv_xyz: np
     ugv_grid = grid_map(ugv0, ugv_rgb, params)
     found = global_search(uav_grid, ugv_grid, params)
     timings["search"] = time.perf_counter() - t0 - sum(timings.values())
-    fit, (src_pts, dst_pts), prewarp = _best_flow_fit(ugv0, ugv_rgb, [c.matrix for c in found], uav_grid,
-                                                      uav_xyz, dst, params, rng)
+    prewarp = found[0].matrix
+    fit, (src_pts, dst_pts) = _flow_fit(ugv0, ugv_rgb, prewarp, uav_grid, uav_xyz, dst, params.flow_search_m,
+                                        params, rng)
     timings["flow_voting_fit"] = time.perf_counter() - t0 - sum(timings.values())
     starts, failures = {}, []
     try:
@@ -204,7 +206,8 @@ def register_clouds(uav_xyz: np.ndarray, uav_rgb: np.ndarray | None, ugv_xyz: np
     agree = np.linalg.norm(apply(refined, src_pts) - dst_pts, axis=1) < params.inlier_m
     residual = _residual(uav_xyz, uav_rgb, ugv0, ugv_rgb, refined, params, rng)
     timings["total"] = time.perf_counter() - t0
-    status, ok = _verdict(refined, int(agree.sum()), float(agree.mean()), residual, zncc, params)
+    ambiguity = found[1].score / found[0].score if len(found) > 1 and found[0].score > 0 else 0.0
+    status, ok = _verdict(refined, int(agree.sum()), float(agree.mean()), residual, zncc, ambiguity, params)
     return Registration(refined @ init, ok, status, int(agree.sum()), residual, zncc, timings)
 
 
@@ -241,7 +244,7 @@ def dense_refine(uav_grid: GridMap, ugv_grid: GridMap, matrix: np.ndarray,
 
 def _dense_best(uav_grid: GridMap, ugv_grid: GridMap, starts: dict[str, np.ndarray], failures: list[str],
                 params: MergeParams) -> tuple[np.ndarray, float]:
-    """ECC from each start (the CPD result, the search's pre-warp); the one of highest final ZNCC.
+    """ECC from each start (the CPD result, the search's best pre-warp); the one of highest final ZNCC.
 
     The DAISY flow can leave the search's placement (measured: soybean, a 0.5 m / 37 % slip of the
     flow fit from a 2 cm search result), so both are refined and the ZNCC, the criterion of the
@@ -258,26 +261,6 @@ def _dense_best(uav_grid: GridMap, ugv_grid: GridMap, starts: dict[str, np.ndarr
             best = (matrix, zncc)
     if best is None:
         raise RegistrationError("; ".join(failures))
-    return best
-
-
-def _best_flow_fit(ugv0: np.ndarray, ugv_rgb: np.ndarray, prewarps: list[np.ndarray], uav_grid: GridMap,
-                uav_xyz: np.ndarray, dst: list[DescriptorLevel], params: MergeParams,
-                   rng: np.random.Generator) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], np.ndarray]:
-    """The local flow fit from each kept pre-warp; the one most matches agree with wins:
-    (fit, its matches, its pre-warp)."""
-    best, best_support = None, -1
-    for prewarp in prewarps:
-        try:
-            fit, matches = _flow_fit(ugv0, ugv_rgb, prewarp, uav_grid, uav_xyz, dst, params.flow_search_m,
-                                     params, rng)
-        except RegistrationError:
-            continue
-        support = int((np.linalg.norm(apply(fit, matches[0]) - matches[1], axis=1) < params.inlier_m).sum())
-        if support > best_support:
-            best, best_support = (fit, matches, prewarp), support
-    if best is None:
-        raise RegistrationError("no pre-warp hypothesis gave a coherent flow")
     return best
 
 
@@ -371,7 +354,7 @@ def _residual(uav_xyz, uav_rgb, ugv0, ugv_rgb, matrix, params: MergeParams, rng)
 
 
 def _verdict(matrix: np.ndarray, inliers: int, fraction: float, residual: float, zncc: float,
-             params: MergeParams) -> tuple[str, bool]:
+             ambiguity: float, params: MergeParams) -> tuple[str, bool]:
     try:
         _, scales = polar_2d(matrix[:2, :2])
     except ValueError as exc:
@@ -382,6 +365,9 @@ def _verdict(matrix: np.ndarray, inliers: int, fraction: float, residual: float,
         return f"low confidence: {fraction:.2f} of the matches agree < {params.min_inlier_fraction}", False
     if residual > params.max_residual_m:
         return f"low confidence: residual {residual:.3f} m > {params.max_residual_m} m", False
+    if ambiguity > params.max_ambiguity:
+        return (f"ambiguous placement: the second-best place scores {ambiguity:.2f} of the best "
+                f"> {params.max_ambiguity}"), False
     if zncc < params.min_zncc:
         return f"low confidence: ExG correlation {zncc:.2f} < {params.min_zncc}", False
     if scales.min() < 0.5 or scales.max() > 2.0:
