@@ -191,8 +191,7 @@ def register_clouds(uav_xyz: np.ndarray, uav_rgb: np.ndarray | None, ugv_xyz: np
     found = global_search(uav_grid, ugv_grid, params)
     timings["search"] = time.perf_counter() - t0 - sum(timings.values())
     prewarp = found[0].matrix
-    fit, (src_pts, dst_pts) = _flow_fit(ugv0, ugv_rgb, prewarp, uav_grid, uav_xyz, dst, params.flow_search_m,
-                                        params, rng)
+    fit, (src_pts, dst_pts) = _flow_fit(ugv0, ugv_rgb, prewarp, uav_grid, uav_xyz, dst, params, rng)
     timings["flow_voting_fit"] = time.perf_counter() - t0 - sum(timings.values())
     starts, failures = {}, []
     try:
@@ -265,16 +264,14 @@ def _dense_best(uav_grid: GridMap, ugv_grid: GridMap, starts: dict[str, np.ndarr
 
 
 def _flow_fit(ugv0: np.ndarray, ugv_rgb: np.ndarray, guess: np.ndarray, uav_grid: GridMap, uav_xyz: np.ndarray,
-              dst: list[DescriptorLevel], search: float | None, params: MergeParams,
+              dst: list[DescriptorLevel], params: MergeParams,
               rng: np.random.Generator) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
-    """Flow of the UGV cloud warped by ``guess`` -> voting -> affine fit; (fit of ugv0, matches from ugv0).
-
-    ``search``: None for the exhaustive coarse search over the UAV map, else a local search radius [m].
-    """
+    """Local flow (params.flow_search_m) of the UGV cloud warped by ``guess`` -> voting -> affine fit;
+    (fit of ugv0, matches from ugv0)."""
     warped = apply(guess, ugv0)
     ugv_grid = grid_map(warped, ugv_rgb, params)
     src = descriptor_pyramid(ugv_grid, params)
-    flow, cost = cpm_flow(src, dst, search, rng, alpha=params.alpha, beta=params.beta)
+    flow, cost = cpm_flow(src, dst, params.flow_search_m, rng, alpha=params.alpha, beta=params.beta)
     idx_src, idx_dst = _matches(src[0], flow, cost, ugv_grid, uav_grid)
     if len(idx_src) < params.min_inliers:
         raise RegistrationError(f"no overlap: only {len(idx_src)} cells found a match in the UAV map")
