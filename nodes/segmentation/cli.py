@@ -62,6 +62,10 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
                    help="pixel net: leave unlabelled pixels with NDVI above this out of the loss (skipped plants)")
     p.add_argument("--vote", action="store_true",
                    help="pixel net: label each plant blob with its pixels' majority class at inference")
+    p.add_argument("--row-prior", action="store_true",
+                   help="pixel net: re-weight crop vs weed by the distance to the fitted crop row at inference")
+    p.add_argument("--init", type=Path,
+                   help="pixel net: fine-tune, starting from this pixel weights file (same width/factor)")
     p.add_argument("--mix", nargs="+", type=float, help="sampling weight of each --data folder (default: equal)")
     p.add_argument("--limit", nargs="+", type=int,
                    help="use at most N images of each --data folder (chosen with --seed; 0 = all)")
@@ -100,7 +104,8 @@ def run_train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(kind=kind, layout=args.layout, epochs=args.epochs, steps=args.steps, batch=args.batch,
                       crop=args.crop, width=args.width, factor=args.factor, seed=args.seed,
                       band_jitter=args.band_jitter, threads=args.threads, loss=args.loss, vote=args.vote,
-                      ignore_ndvi=args.ignore_ndvi)
+                      ignore_ndvi=args.ignore_ndvi, row_prior=args.row_prior,
+                      init=None if args.init is None else str(args.init))
     checkpoint = args.out.with_suffix(".ckpt")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     bar = progress(range(cfg.epochs), total=cfg.epochs, desc=f"train {args.model}")
@@ -149,6 +154,8 @@ def add_eval_args(p: argparse.ArgumentParser) -> None:
                    help="for blob models: blob voting, plain cNet grid labels, or cNet on every pixel")
     p.add_argument("--vote", action=argparse.BooleanOptionalAction, default=None,
                    help="pixel models: blob voting on/off (default: as stored with the weights)")
+    p.add_argument("--row-prior", action=argparse.BooleanOptionalAction, default=None,
+                   help="pixel models: crop-row prior on/off (default: as stored with the weights)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     _add_selection(p)
@@ -164,13 +171,17 @@ def run_eval(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads)
     fmt = args.format or datasets.detect_format(args.data)
-    model = load(args.model, mode=args.mode, vote=args.vote)
+    try:
+        model = load(args.model, mode=args.mode, vote=args.vote, row=args.row_prior)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from exc
     ids = _ids(args.data, fmt, args, held_out=True)
     samples = (datasets.load(args.data, fmt, model.layout, [i])[0] for i in ids)
     result = evaluate(model, progress(samples, total=len(ids), desc="eval"), blobs=isinstance(model, BlobSegmenter))
     result.update({"model": str(args.model), "ids": ids, "format": fmt})
     if not isinstance(model, BlobSegmenter):
         result["vote"] = model.vote
+        result["row_prior"] = model.row_band is not None
     if args.json:
         print_json(result)
     else:

@@ -19,6 +19,7 @@ from nodes.segmentation import MODEL_NAMES
 from nodes.segmentation.channels import check_layout
 from nodes.segmentation.patchnets import PatchNet, cnet, snet
 from nodes.segmentation.pixelnet import PixelNet
+from nodes.segmentation.rowprior import RowBand, row_prior
 from nodes.segmentation.vegetation import ndvi
 from nodes.segmentation.voting import blob_vote
 
@@ -82,15 +83,17 @@ class PixelSegmenter:
     above the gate are soil: the network's half-resolution borders are cut to the plants.
     With ``vote`` every connected plant blob of the network's output takes the majority
     class of its pixels (thesis Algorithm 1 applied to the pixel net's probabilities).
+    With ``row_band`` crop vs weed is re-weighted by the distance to the crop row (``rowprior``).
     """
 
-    def __init__(self, net: PixelNet, layout: str, ndvi_gate: float | None = None, vote: bool = False) -> None:
+    def __init__(self, net: PixelNet, layout: str, ndvi_gate: float | None = None, vote: bool = False,
+                 row_band: RowBand | None = None) -> None:
         self.net = net.eval()
         self.layout = layout
         bands = check_layout(layout)
         if ndvi_gate is not None and not {"r", "nir"} <= set(bands):
             raise ValueError(f"an NDVI gate needs red and NIR bands; layout {layout!r} has {bands}")
-        self.ndvi_gate, self.vote = ndvi_gate, vote
+        self.ndvi_gate, self.vote, self.row_band = ndvi_gate, vote, row_band
         self._gate_table = None if ndvi_gate is None else ndvi_table(ndvi_gate)
 
     @torch.inference_mode()
@@ -98,8 +101,13 @@ class PixelSegmenter:
         """Labels and scores of one H x W x C uint8 image."""
         check_image(image, self.net.in_channels)
         logits = self.net(to_tensor(image))
-        labels = argmax3(logits)[0].numpy()
-        probs = torch.softmax(logits, dim=1)[0]
+        if self.row_band is not None:
+            probs, _ = row_prior(torch.softmax(logits, dim=1)[0].numpy(), self.row_band, self.net.out_stride)
+            probs = torch.from_numpy(probs)
+            labels = argmax3(probs[None])[0].numpy()
+        else:
+            labels = argmax3(logits)[0].numpy()
+            probs = torch.softmax(logits, dim=1)[0]
         score = probs.amax(dim=0).numpy()
         if self.vote:
             labels, blob_score = blob_vote(labels > 0, probs.numpy())   # thesis Algorithm 1
@@ -244,7 +252,8 @@ def save(path: Path, model: PixelSegmenter | BlobSegmenter, meta: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     if isinstance(model, PixelSegmenter):
         blob = {"kind": "pixel", "config": model.net.config(), "state": model.net.state_dict(),
-                "ndvi_gate": model.ndvi_gate, "vote": model.vote}
+                "ndvi_gate": model.ndvi_gate, "vote": model.vote,
+                "row_band": None if model.row_band is None else vars(model.row_band)}
     else:
         blob = {"kind": "blob", "params": vars(model.params),
                 "snet": model.snet.state_dict(), "cnet": model.cnet.state_dict(),
@@ -252,10 +261,12 @@ def save(path: Path, model: PixelSegmenter | BlobSegmenter, meta: dict) -> None:
     torch.save({**blob, "layout": model.layout, "meta": meta}, path)
 
 
-def load(name_or_path: str | Path, mode: str = "blob", vote: bool | None = None) -> PixelSegmenter | BlobSegmenter:
+def load(name_or_path: str | Path, mode: str = "blob", vote: bool | None = None,
+         row: bool | None = None) -> PixelSegmenter | BlobSegmenter:
     """A segmenter from a shipped model name (``pixel``, ``blob``, ``pixel-synth``) or a weights file.
 
-    ``mode``: blob models' labelling; ``vote``: pixel models' blob voting (None: as stored).
+    ``mode``: blob models' labelling; ``vote``: pixel models' blob voting; ``row``: pixel
+    models' crop-row prior (None: as stored; True needs a row band stored with the weights).
     """
     path = WEIGHTS_DIR / f"{name_or_path}.pt" if str(name_or_path) in MODEL_NAMES else Path(name_or_path)
     if not path.is_file():
@@ -264,8 +275,12 @@ def load(name_or_path: str | Path, mode: str = "blob", vote: bool | None = None)
     if blob["kind"] == "pixel":
         net = PixelNet(**blob["config"])
         net.load_state_dict(blob["state"])
+        stored = blob.get("row_band")
+        if row and stored is None:
+            raise ValueError(f"{path}: no crop-row band stored (train with --row-prior)")
+        band = RowBand(**stored) if stored is not None and (row is None or row) else None
         return PixelSegmenter(net, blob["layout"], blob.get("ndvi_gate"),
-                              bool(blob.get("vote", False)) if vote is None else vote)
+                              bool(blob.get("vote", False)) if vote is None else vote, band)
     if blob["kind"] == "blob":
         s_net, c_net = snet(blob["in_channels"]), cnet(blob["in_channels"])
         s_net.load_state_dict(blob["snet"])

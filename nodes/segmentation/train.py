@@ -22,6 +22,7 @@ from nodes.segmentation.datasets import Sample
 from nodes.segmentation.losses import IGNORE, LOSSES, segmentation_loss
 from nodes.segmentation.patchnets import PatchNet, cnet, snet
 from nodes.segmentation.pixelnet import PixelNet
+from nodes.segmentation.rowprior import fit_band
 from nodes.segmentation.segmenters import BlobParams, BlobSegmenter, PixelSegmenter
 from nodes.segmentation.vegetation import ndvi
 
@@ -45,6 +46,8 @@ class TrainConfig:
     loss: str = "ce"             # pixel net: "ce" or "lovasz" (ce + Lovasz-softmax, losses.py)
     vote: bool = False           # pixel net: blob voting at inference (stored with the weights)
     ignore_ndvi: float | None = None  # pixel net: unlabelled pixels with NDVI above this are left out of the loss
+    row_prior: bool = False      # pixel net: crop-row prior at inference, band fitted on the training labels
+    init: str | None = None      # pixel net: start from the weights of this pixel model (fine-tuning)
 
     def __post_init__(self) -> None:
         if self.kind not in ("pixel", "blob"):
@@ -150,7 +153,10 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     """Train a ``PixelNet`` on random crops; returns the segmenter (eval mode)."""
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
-    net = PixelNet(len(check_layout(cfg.layout)), width=cfg.width, factor=cfg.factor).train()
+    net = PixelNet(len(check_layout(cfg.layout)), width=cfg.width, factor=cfg.factor)
+    if cfg.init is not None:
+        net.load_state_dict(initial_state(cfg.init, net.config()))
+    net.train()
     s = net.out_stride
     weight = class_weights(sources)
     fit_on = sources if cfg.ignore_ndvi is None else [ignore_unlabelled_vegetation(src, cfg.ignore_ndvi)
@@ -165,7 +171,16 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     _fit(list(net.parameters()), loss_fn, cfg, checkpoint, lambda: {"state": net.state_dict()}, report)
     bands = check_layout(cfg.layout)
     gate = ndvi_gate(sources, cfg.layout) if {"r", "nir"} <= set(bands) else None
-    return PixelSegmenter(net.eval(), cfg.layout, gate, cfg.vote)
+    band = fit_band(s.labels for src in sources for s in src) if cfg.row_prior else None
+    return PixelSegmenter(net.eval(), cfg.layout, gate, cfg.vote, band)
+
+
+def initial_state(path: str, config: dict) -> dict:
+    """The network state of pixel weights file ``path``; its configuration must equal ``config``."""
+    blob = torch.load(path, map_location="cpu", weights_only=True)
+    if blob.get("kind") != "pixel" or blob.get("config") != config:
+        raise ValueError(f"{path}: not a pixel model with config {config} (got {blob.get('config')})")
+    return blob["state"]
 
 
 def ndvi_gate(sources: list[list[Sample]], layout: str, keep: float = 0.99) -> float:

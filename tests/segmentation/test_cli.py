@@ -83,3 +83,28 @@ def test_synthetic_only_model_refuses_real_data(folder, tmp_path):
 def test_missing_weights_is_a_clear_error(folder, tmp_path):
     with pytest.raises(FileNotFoundError, match="no weights"):
         _run(["eval", "segmentation", "--data", str(folder), "--model", str(tmp_path / "none.pt")])
+
+
+def test_fine_tune_and_row_prior_options(folder, tmp_path, capsys):
+    import torch
+
+    base, tuned = tmp_path / "base.pt", tmp_path / "tuned.pt"
+    common = ["--data", str(folder), "--epochs", "1", "--steps", "1", "--batch", "2", "--crop", "64", "--width", "4"]
+    assert _run(["train", "segmentation", "--out", str(base), *common]) == 0
+    with pytest.raises(ValueError, match="steps"):   # zero steps is refused, not silently a copy
+        _run(["train", "segmentation", "--out", str(tuned), "--init", str(base), *common, "--steps", "0"])
+    assert _run(["train", "segmentation", "--out", str(tuned), "--init", str(base), "--row-prior", *common]) == 0
+    a, b = (torch.load(p, weights_only=True) for p in (base, tuned))
+    assert a["row_band"] is None and b["row_band"]["sigma_crop"] > 0
+    assert b["meta"]["config"]["init"] == str(base)
+    assert any(not torch.equal(a["state"][k], b["state"][k]) for k in a["state"])   # it trained on
+    with pytest.raises(ValueError, match="not a pixel model with config"):
+        _run(["train", "segmentation", "--out", str(tuned), "--init", str(base), *common, "--width", "8"])
+    capsys.readouterr()
+    assert _run(["eval", "segmentation", "--data", str(folder), "--model", str(tuned), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["row_prior"] is True
+    assert _run(["eval", "segmentation", "--data", str(folder), "--model", str(tuned), "--no-row-prior",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["row_prior"] is False
+    with pytest.raises(SystemExit, match="row-prior"):
+        _run(["eval", "segmentation", "--data", str(folder), "--model", str(base), "--row-prior"])
