@@ -62,6 +62,8 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
                    help="pixel net: leave unlabelled pixels with NDVI above this out of the loss (skipped plants)")
     p.add_argument("--vote", action="store_true",
                    help="pixel net: label each plant blob with its pixels' majority class at inference")
+    p.add_argument("--fit-crop-bias", action="store_true",
+                   help="pixel net: fit the crop-logit decision bias on the training images (stored)")
     p.add_argument("--row-prior", action="store_true",
                    help="pixel net: re-weight crop vs weed by the distance to the fitted crop row at inference")
     p.add_argument("--init", type=Path,
@@ -105,7 +107,7 @@ def run_train(args: argparse.Namespace) -> int:
                       crop=args.crop, width=args.width, factor=args.factor, seed=args.seed,
                       band_jitter=args.band_jitter, threads=args.threads, loss=args.loss, vote=args.vote,
                       ignore_ndvi=args.ignore_ndvi, row_prior=args.row_prior,
-                      init=None if args.init is None else str(args.init))
+                      fit_crop_bias=args.fit_crop_bias, init=None if args.init is None else str(args.init))
     checkpoint = args.out.with_suffix(".ckpt")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     bar = progress(range(cfg.epochs), total=cfg.epochs, desc=f"train {args.model}")
@@ -156,6 +158,7 @@ def add_eval_args(p: argparse.ArgumentParser) -> None:
                    help="pixel models: blob voting on/off (default: as stored with the weights)")
     p.add_argument("--row-prior", action=argparse.BooleanOptionalAction, default=None,
                    help="pixel models: crop-row prior on/off (default: as stored with the weights)")
+    p.add_argument("--crop-bias", type=float, help="pixel models: crop-logit bias (default: as stored)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     _add_selection(p)
@@ -172,7 +175,7 @@ def run_eval(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     fmt = args.format or datasets.detect_format(args.data)
     try:
-        model = load(args.model, mode=args.mode, vote=args.vote, row=args.row_prior)
+        model = load(args.model, mode=args.mode, vote=args.vote, row=args.row_prior, crop_bias=args.crop_bias)
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from exc
     ids = _ids(args.data, fmt, args, held_out=True)
@@ -182,6 +185,7 @@ def run_eval(args: argparse.Namespace) -> int:
     if not isinstance(model, BlobSegmenter):
         result["vote"] = model.vote
         result["row_prior"] = model.row_band is not None
+        result["crop_bias"] = model.crop_bias
     if args.json:
         print_json(result)
     else:

@@ -84,16 +84,20 @@ class PixelSegmenter:
     With ``vote`` every connected plant blob of the network's output takes the majority
     class of its pixels (thesis Algorithm 1 applied to the pixel net's probabilities).
     With ``row_band`` crop vs weed is re-weighted by the distance to the crop row (``rowprior``).
+    ``crop_bias`` is added to the crop logit before the decision (``calibrate.fit_crop_bias``).
     """
 
     def __init__(self, net: PixelNet, layout: str, ndvi_gate: float | None = None, vote: bool = False,
-                 row_band: RowBand | None = None) -> None:
+                 row_band: RowBand | None = None, crop_bias: float = 0.0) -> None:
         self.net = net.eval()
         self.layout = layout
         bands = check_layout(layout)
         if ndvi_gate is not None and not {"r", "nir"} <= set(bands):
             raise ValueError(f"an NDVI gate needs red and NIR bands; layout {layout!r} has {bands}")
         self.ndvi_gate, self.vote, self.row_band = ndvi_gate, vote, row_band
+        if not np.isfinite(crop_bias):
+            raise ValueError(f"crop_bias must be finite, got {crop_bias}")
+        self.crop_bias = float(crop_bias)
         self._gate_table = None if ndvi_gate is None else ndvi_table(ndvi_gate)
 
     @torch.inference_mode()
@@ -101,6 +105,8 @@ class PixelSegmenter:
         """Labels and scores of one H x W x C uint8 image."""
         check_image(image, self.net.in_channels)
         logits = self.net(to_tensor(image))
+        if self.crop_bias:
+            logits[:, 1] += self.crop_bias
         if self.row_band is not None:
             probs, _ = row_prior(torch.softmax(logits, dim=1)[0].numpy(), self.row_band, self.net.out_stride)
             probs = torch.from_numpy(probs)
@@ -253,7 +259,8 @@ def save(path: Path, model: PixelSegmenter | BlobSegmenter, meta: dict) -> None:
     if isinstance(model, PixelSegmenter):
         blob = {"kind": "pixel", "config": model.net.config(), "state": model.net.state_dict(),
                 "ndvi_gate": model.ndvi_gate, "vote": model.vote,
-                "row_band": None if model.row_band is None else vars(model.row_band)}
+                "row_band": None if model.row_band is None else vars(model.row_band),
+                "crop_bias": model.crop_bias}
     else:
         blob = {"kind": "blob", "params": vars(model.params),
                 "snet": model.snet.state_dict(), "cnet": model.cnet.state_dict(),
@@ -262,11 +269,12 @@ def save(path: Path, model: PixelSegmenter | BlobSegmenter, meta: dict) -> None:
 
 
 def load(name_or_path: str | Path, mode: str = "blob", vote: bool | None = None,
-         row: bool | None = None) -> PixelSegmenter | BlobSegmenter:
+         row: bool | None = None, crop_bias: float | None = None) -> PixelSegmenter | BlobSegmenter:
     """A segmenter from a shipped model name (``pixel``, ``blob``, ``pixel-synth``) or a weights file.
 
     ``mode``: blob models' labelling; ``vote``: pixel models' blob voting; ``row``: pixel
-    models' crop-row prior (None: as stored; True needs a row band stored with the weights).
+    models' crop-row prior (None: as stored; True needs a row band stored with the weights);
+    ``crop_bias``: pixel models' crop-logit bias (None: as stored).
     """
     path = WEIGHTS_DIR / f"{name_or_path}.pt" if str(name_or_path) in MODEL_NAMES else Path(name_or_path)
     if not path.is_file():
@@ -280,7 +288,8 @@ def load(name_or_path: str | Path, mode: str = "blob", vote: bool | None = None,
             raise ValueError(f"{path}: no crop-row band stored (train with --row-prior)")
         band = RowBand(**stored) if stored is not None and (row is None or row) else None
         return PixelSegmenter(net, blob["layout"], blob.get("ndvi_gate"),
-                              bool(blob.get("vote", False)) if vote is None else vote, band)
+                              bool(blob.get("vote", False)) if vote is None else vote, band,
+                              float(blob.get("crop_bias", 0.0)) if crop_bias is None else crop_bias)
     if blob["kind"] == "blob":
         s_net, c_net = snet(blob["in_channels"]), cnet(blob["in_channels"])
         s_net.load_state_dict(blob["snet"])

@@ -17,6 +17,7 @@ import torch
 from torch.nn import functional as F
 
 from nodes.segmentation.augment import augmented_crop
+from nodes.segmentation.calibrate import fit_crop_bias
 from nodes.segmentation.channels import check_layout
 from nodes.segmentation.datasets import Sample
 from nodes.segmentation.losses import IGNORE, LOSSES, segmentation_loss
@@ -46,6 +47,7 @@ class TrainConfig:
     loss: str = "ce"             # pixel net: "ce" or "lovasz" (ce + Lovasz-softmax, losses.py)
     vote: bool = False           # pixel net: blob voting at inference (stored with the weights)
     ignore_ndvi: float | None = None  # pixel net: unlabelled pixels with NDVI above this are left out of the loss
+    fit_crop_bias: bool = False  # pixel net: fit the crop-logit decision bias on the training images
     row_prior: bool = False      # pixel net: crop-row prior at inference, band fitted on the training labels
     init: str | None = None      # pixel net: start from the weights of this pixel model (fine-tuning)
 
@@ -172,7 +174,10 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     bands = check_layout(cfg.layout)
     gate = ndvi_gate(sources, cfg.layout) if {"r", "nir"} <= set(bands) else None
     band = fit_band(s.labels for src in sources for s in src) if cfg.row_prior else None
-    return PixelSegmenter(net.eval(), cfg.layout, gate, cfg.vote, band)
+    model = PixelSegmenter(net.eval(), cfg.layout, gate, cfg.vote, band)
+    if cfg.fit_crop_bias:
+        model.crop_bias, _ = fit_crop_bias(model, [s for src in sources for s in src])
+    return model
 
 
 def initial_state(path: str, config: dict) -> dict:

@@ -88,14 +88,18 @@ def test_missing_weights_is_a_clear_error(folder, tmp_path):
 def test_fine_tune_and_row_prior_options(folder, tmp_path, capsys):
     import torch
 
+    from nodes.segmentation.calibrate import BIAS_GRID
+
     base, tuned = tmp_path / "base.pt", tmp_path / "tuned.pt"
     common = ["--data", str(folder), "--epochs", "1", "--steps", "1", "--batch", "2", "--crop", "64", "--width", "4"]
     assert _run(["train", "segmentation", "--out", str(base), *common]) == 0
     with pytest.raises(ValueError, match="steps"):   # zero steps is refused, not silently a copy
         _run(["train", "segmentation", "--out", str(tuned), "--init", str(base), *common, "--steps", "0"])
-    assert _run(["train", "segmentation", "--out", str(tuned), "--init", str(base), "--row-prior", *common]) == 0
+    assert _run(["train", "segmentation", "--out", str(tuned), "--init", str(base), "--row-prior",
+                 "--fit-crop-bias", *common]) == 0
     a, b = (torch.load(p, weights_only=True) for p in (base, tuned))
     assert a["row_band"] is None and b["row_band"]["sigma_crop"] > 0
+    assert a["crop_bias"] == 0.0 and b["crop_bias"] in BIAS_GRID
     assert b["meta"]["config"]["init"] == str(base)
     assert any(not torch.equal(a["state"][k], b["state"][k]) for k in a["state"])   # it trained on
     with pytest.raises(ValueError, match="not a pixel model with config"):
@@ -106,5 +110,8 @@ def test_fine_tune_and_row_prior_options(folder, tmp_path, capsys):
     assert _run(["eval", "segmentation", "--data", str(folder), "--model", str(tuned), "--no-row-prior",
                  "--json"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["row_prior"] is False
+    assert _run(["eval", "segmentation", "--data", str(folder), "--model", str(tuned), "--crop-bias", "0.25",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["crop_bias"] == 0.25
     with pytest.raises(SystemExit, match="row-prior"):
         _run(["eval", "segmentation", "--data", str(folder), "--model", str(base), "--row-prior"])
