@@ -1,8 +1,9 @@
-"""Crop-vs-weed decision bias of a pixel model, fitted on its training images.
+"""Decision biases of a pixel model (crop and weed logit offsets), fitted on its training images.
 
-The class-weighted loss (``train.class_weights``) shifts the net's crop logit up; the
-bias added to the crop logit at inference is chosen on the *training* images to maximise
-their pooled mIoU (a grid search over the full inference path).
+The class-weighted loss (``train.class_weights``) shifts the net's plant logits up; the
+biases added to the crop and weed logits at inference are chosen on the *training* images
+to maximise their pooled mIoU (a grid search over the full inference path; the network
+runs once per image, only the decision is repeated per grid point).
 """
 
 from __future__ import annotations
@@ -16,18 +17,22 @@ from nodes.segmentation.metrics import confusion, scores
 from nodes.segmentation.segmenters import PixelSegmenter
 
 BIAS_GRID = tuple(float(b) for b in np.round(np.arange(-1.5, 0.51, 0.25), 2))
+WEED_GRID = tuple(float(b) for b in np.round(np.arange(-1.0, 1.01, 0.25), 2))
 
 
-def fit_crop_bias(model: PixelSegmenter, samples: list[Sample],
-                  grid: Iterable[float] = BIAS_GRID) -> tuple[float, dict[float, float]]:
-    """The crop-logit bias of ``grid`` with the best pooled mIoU of ``model`` on ``samples``
-    (ties: the smallest |bias|), and the mIoU of every grid value."""
-    grid = [float(b) for b in grid]
-    if not grid or not samples:
-        raise ValueError("fit_crop_bias needs bias values and labelled images")
+def fit_bias(model: PixelSegmenter, samples: list[Sample], crop_grid: Iterable[float] = BIAS_GRID,
+             weed_grid: Iterable[float] = (0.0,)) -> tuple[tuple[float, float], dict[tuple[float, float], float]]:
+    """The (crop, weed) logit biases of ``crop_grid`` x ``weed_grid`` with the best pooled mIoU
+    of ``model`` on ``samples`` (ties: the smallest |crop| + |weed|), and the mIoU of every pair.
+    The default weed grid (0 only) fits the crop bias alone."""
+    crop_grid, weed_grid = [float(b) for b in crop_grid], [float(b) for b in weed_grid]
+    if not crop_grid or not weed_grid or not samples:
+        raise ValueError("fit_bias needs bias values and labelled images")
+    logits = [model.logits(s.image) for s in samples]
     miou = {}
-    for b in grid:
-        trial = PixelSegmenter(model.net, model.layout, model.ndvi_gate, model.vote, model.row_band, b)
-        cm = sum(confusion(s.labels, trial.segment(s.image).labels) for s in samples)
-        miou[b] = scores(cm)["miou"]
-    return max(grid, key=lambda b: (miou[b], -abs(b))), miou
+    for c in crop_grid:
+        for w in weed_grid:
+            trial = PixelSegmenter(model.net, model.layout, model.ndvi_gate, model.vote, model.row_band, c, w)
+            cm = sum(confusion(s.labels, trial.decide(s.image, z).labels) for s, z in zip(samples, logits, strict=True))
+            miou[c, w] = scores(cm)["miou"]
+    return max(miou, key=lambda cw: (miou[cw], -abs(cw[0]) - abs(cw[1]))), miou

@@ -64,6 +64,13 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
                    help="pixel net: label each plant blob with its pixels' majority class at inference")
     p.add_argument("--fit-crop-bias", action="store_true",
                    help="pixel net: fit the crop-logit decision bias on the training images (stored)")
+    p.add_argument("--fit-weed-bias", action="store_true",
+                   help="pixel net: fit the weed-logit decision bias too, jointly with the crop one (stored)")
+    p.add_argument("--ema", type=float,
+                   help="pixel net: keep an exponential moving average of the weights with this decay (e.g. 0.995) "
+                        "and ship it instead of the last weights")
+    p.add_argument("--class-power", type=float, default=0.25,
+                   help="pixel net: loss class weights = class frequency ** -P (default 0.25; 0 = unweighted)")
     p.add_argument("--row-prior", action="store_true",
                    help="pixel net: re-weight crop vs weed by the distance to the fitted crop row at inference")
     p.add_argument("--init", type=Path,
@@ -107,7 +114,8 @@ def run_train(args: argparse.Namespace) -> int:
                       crop=args.crop, width=args.width, factor=args.factor, seed=args.seed,
                       band_jitter=args.band_jitter, threads=args.threads, loss=args.loss, vote=args.vote,
                       ignore_ndvi=args.ignore_ndvi, row_prior=args.row_prior,
-                      fit_crop_bias=args.fit_crop_bias, init=None if args.init is None else str(args.init))
+                      fit_crop_bias=args.fit_crop_bias, fit_weed_bias=args.fit_weed_bias, ema=args.ema,
+                      class_power=args.class_power, init=None if args.init is None else str(args.init))
     checkpoint = args.out.with_suffix(".ckpt")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     bar = progress(range(cfg.epochs), total=cfg.epochs, desc=f"train {args.model}")
@@ -159,6 +167,7 @@ def add_eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--row-prior", action=argparse.BooleanOptionalAction, default=None,
                    help="pixel models: crop-row prior on/off (default: as stored with the weights)")
     p.add_argument("--crop-bias", type=float, help="pixel models: crop-logit bias (default: as stored)")
+    p.add_argument("--weed-bias", type=float, help="pixel models: weed-logit bias (default: as stored)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     _add_selection(p)
@@ -175,7 +184,8 @@ def run_eval(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     fmt = args.format or datasets.detect_format(args.data)
     try:
-        model = load(args.model, mode=args.mode, vote=args.vote, row=args.row_prior, crop_bias=args.crop_bias)
+        model = load(args.model, mode=args.mode, vote=args.vote, row=args.row_prior, crop_bias=args.crop_bias,
+                     weed_bias=args.weed_bias)
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from exc
     ids = _ids(args.data, fmt, args, held_out=True)
@@ -186,6 +196,7 @@ def run_eval(args: argparse.Namespace) -> int:
         result["vote"] = model.vote
         result["row_prior"] = model.row_band is not None
         result["crop_bias"] = model.crop_bias
+        result["weed_bias"] = model.weed_bias
     if args.json:
         print_json(result)
     else:

@@ -84,29 +84,41 @@ class PixelSegmenter:
     With ``vote`` every connected plant blob of the network's output takes the majority
     class of its pixels (thesis Algorithm 1 applied to the pixel net's probabilities).
     With ``row_band`` crop vs weed is re-weighted by the distance to the crop row (``rowprior``).
-    ``crop_bias`` is added to the crop logit before the decision (``calibrate.fit_crop_bias``).
+    ``crop_bias`` and ``weed_bias`` are added to the crop and weed logits before the decision
+    (``calibrate.fit_bias``).
     """
 
     def __init__(self, net: PixelNet, layout: str, ndvi_gate: float | None = None, vote: bool = False,
-                 row_band: RowBand | None = None, crop_bias: float = 0.0) -> None:
+                 row_band: RowBand | None = None, crop_bias: float = 0.0, weed_bias: float = 0.0) -> None:
         self.net = net.eval()
         self.layout = layout
         bands = check_layout(layout)
         if ndvi_gate is not None and not {"r", "nir"} <= set(bands):
             raise ValueError(f"an NDVI gate needs red and NIR bands; layout {layout!r} has {bands}")
         self.ndvi_gate, self.vote, self.row_band = ndvi_gate, vote, row_band
-        if not np.isfinite(crop_bias):
-            raise ValueError(f"crop_bias must be finite, got {crop_bias}")
-        self.crop_bias = float(crop_bias)
+        for name, value in (("crop_bias", crop_bias), ("weed_bias", weed_bias)):
+            if not np.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value}")
+        self.crop_bias, self.weed_bias = float(crop_bias), float(weed_bias)
         self._gate_table = None if ndvi_gate is None else ndvi_table(ndvi_gate)
 
     @torch.inference_mode()
     def segment(self, image: np.ndarray) -> Segmentation:
         """Labels and scores of one H x W x C uint8 image."""
+        return self.decide(image, self.logits(image))
+
+    @torch.inference_mode()
+    def logits(self, image: np.ndarray) -> torch.Tensor:
+        """The network's 1 x 3 x H/s x W/s logits of one H x W x C uint8 image (no bias)."""
         check_image(image, self.net.in_channels)
-        logits = self.net(to_tensor(image))
-        if self.crop_bias:
-            logits[:, 1] += self.crop_bias
+        return self.net(to_tensor(image))
+
+    @torch.inference_mode()
+    def decide(self, image: np.ndarray, logits: torch.Tensor) -> Segmentation:
+        """Labels and scores of ``image`` from its network ``logits`` (left unchanged): biases,
+        row prior, voting, upsampling and the NDVI gate."""
+        if self.crop_bias or self.weed_bias:
+            logits = logits + torch.tensor([0.0, self.crop_bias, self.weed_bias])[:, None, None]
         if self.row_band is not None:
             probs, _ = row_prior(torch.softmax(logits, dim=1)[0].numpy(), self.row_band, self.net.out_stride)
             probs = torch.from_numpy(probs)
@@ -260,7 +272,7 @@ def save(path: Path, model: PixelSegmenter | BlobSegmenter, meta: dict) -> None:
         blob = {"kind": "pixel", "config": model.net.config(), "state": model.net.state_dict(),
                 "ndvi_gate": model.ndvi_gate, "vote": model.vote,
                 "row_band": None if model.row_band is None else vars(model.row_band),
-                "crop_bias": model.crop_bias}
+                "crop_bias": model.crop_bias, "weed_bias": model.weed_bias}
     else:
         blob = {"kind": "blob", "params": vars(model.params),
                 "snet": model.snet.state_dict(), "cnet": model.cnet.state_dict(),
@@ -269,12 +281,13 @@ def save(path: Path, model: PixelSegmenter | BlobSegmenter, meta: dict) -> None:
 
 
 def load(name_or_path: str | Path, mode: str = "blob", vote: bool | None = None,
-         row: bool | None = None, crop_bias: float | None = None) -> PixelSegmenter | BlobSegmenter:
+         row: bool | None = None, crop_bias: float | None = None,
+         weed_bias: float | None = None) -> PixelSegmenter | BlobSegmenter:
     """A segmenter from a shipped model name (``pixel``, ``blob``, ``pixel-synth``) or a weights file.
 
     ``mode``: blob models' labelling; ``vote``: pixel models' blob voting; ``row``: pixel
     models' crop-row prior (None: as stored; True needs a row band stored with the weights);
-    ``crop_bias``: pixel models' crop-logit bias (None: as stored).
+    ``crop_bias``, ``weed_bias``: pixel models' crop / weed logit biases (None: as stored).
     """
     path = WEIGHTS_DIR / f"{name_or_path}.pt" if str(name_or_path) in MODEL_NAMES else Path(name_or_path)
     if not path.is_file():
@@ -289,7 +302,8 @@ def load(name_or_path: str | Path, mode: str = "blob", vote: bool | None = None,
         band = RowBand(**stored) if stored is not None and (row is None or row) else None
         return PixelSegmenter(net, blob["layout"], blob.get("ndvi_gate"),
                               bool(blob.get("vote", False)) if vote is None else vote, band,
-                              float(blob.get("crop_bias", 0.0)) if crop_bias is None else crop_bias)
+                              float(blob.get("crop_bias", 0.0)) if crop_bias is None else crop_bias,
+                              float(blob.get("weed_bias", 0.0)) if weed_bias is None else weed_bias)
     if blob["kind"] == "blob":
         s_net, c_net = snet(blob["in_channels"]), cnet(blob["in_channels"])
         s_net.load_state_dict(blob["snet"])

@@ -8,16 +8,18 @@ proportion, whatever the sizes of the sets).
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
 from torch.nn import functional as F
 
 from nodes.segmentation.augment import augmented_crop
-from nodes.segmentation.calibrate import fit_crop_bias
+from nodes.segmentation.calibrate import BIAS_GRID, WEED_GRID, fit_bias
 from nodes.segmentation.channels import check_layout
 from nodes.segmentation.datasets import Sample
 from nodes.segmentation.losses import IGNORE, LOSSES, segmentation_loss
@@ -48,6 +50,9 @@ class TrainConfig:
     vote: bool = False           # pixel net: blob voting at inference (stored with the weights)
     ignore_ndvi: float | None = None  # pixel net: unlabelled pixels with NDVI above this are left out of the loss
     fit_crop_bias: bool = False  # pixel net: fit the crop-logit decision bias on the training images
+    fit_weed_bias: bool = False  # pixel net: fit the weed-logit decision bias too (jointly with the crop one)
+    ema: float | None = None     # pixel net: evaluate an exponential moving average of the weights (decay)
+    class_power: float = 0.25    # loss class weights = class frequency ** -class_power
     row_prior: bool = False      # pixel net: crop-row prior at inference, band fitted on the training labels
     init: str | None = None      # pixel net: start from the weights of this pixel model (fine-tuning)
 
@@ -57,6 +62,10 @@ class TrainConfig:
         check_layout(self.layout)
         if self.loss not in LOSSES:
             raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
+        if self.ema is not None and not 0.0 < self.ema < 1.0:
+            raise ValueError(f"ema decay must be in (0, 1), got {self.ema}")
+        if not 0.0 <= self.class_power <= 1.0:
+            raise ValueError(f"class_power must be in [0, 1], got {self.class_power}")
         for name in ("epochs", "steps", "batch", "crop", "width", "factor", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -130,8 +139,20 @@ def _subsample(labels: torch.Tensor, stride: int, offset: int, cells: tuple[int,
     return labels[:, offset::stride, offset::stride][:, : cells[0], : cells[1]]
 
 
+def ema_update(average: nn.Module, model: nn.Module, decay: float) -> None:
+    """``average`` <- ``decay`` * ``average`` + (1 - ``decay``) * ``model`` for every float
+    parameter and buffer (BatchNorm statistics too); integer buffers are copied."""
+    with torch.no_grad():
+        for a, m in zip(average.state_dict().values(), model.state_dict().values(), strict=True):
+            if a.dtype.is_floating_point:
+                a.mul_(decay).add_(m, alpha=1.0 - decay)
+            else:
+                a.copy_(m)
+
+
 def _fit(params: list, loss_fn: Callable[[], torch.Tensor], cfg: TrainConfig, checkpoint: Path | None,
-         state: Callable[[], dict], report: Callable[[int, float], None] | None) -> None:
+         state: Callable[[], dict], report: Callable[[int, float], None] | None,
+         after_step: Callable[[], None] | None = None) -> None:
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=1e-5)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.epochs * cfg.steps)
     for epoch in range(cfg.epochs):
@@ -142,6 +163,8 @@ def _fit(params: list, loss_fn: Callable[[], torch.Tensor], cfg: TrainConfig, ch
             loss.backward()
             opt.step()
             sched.step()
+            if after_step is not None:
+                after_step()
             losses.append(float(loss.detach()))
         if checkpoint is not None:
             torch.save({"epoch": epoch + 1, "config": asdict(cfg), **state()}, checkpoint)
@@ -160,7 +183,7 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
         net.load_state_dict(initial_state(cfg.init, net.config()))
     net.train()
     s = net.out_stride
-    weight = class_weights(sources)
+    weight = class_weights(sources, power=cfg.class_power)
     fit_on = sources if cfg.ignore_ndvi is None else [ignore_unlabelled_vegetation(src, cfg.ignore_ndvi)
                                                      for src in sources]
     sampler = CropSampler([downscale(src, s) for src in fit_on], mix, np.random.default_rng(cfg.seed), cfg.band_jitter)
@@ -170,13 +193,21 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
         x, y = sampler.batch(cfg.batch, size)
         return segmentation_loss(net.forward_pooled(x), y, weight, cfg.loss)
 
-    _fit(list(net.parameters()), loss_fn, cfg, checkpoint, lambda: {"state": net.state_dict()}, report)
+    average = copy.deepcopy(net) if cfg.ema is not None else None
+
+    def state() -> dict:
+        return {"state": net.state_dict()} | ({} if average is None else {"ema": average.state_dict()})
+
+    _fit(list(net.parameters()), loss_fn, cfg, checkpoint, state, report,
+         None if average is None else lambda: ema_update(average, net, cfg.ema))
     bands = check_layout(cfg.layout)
     gate = ndvi_gate(sources, cfg.layout) if {"r", "nir"} <= set(bands) else None
     band = fit_band(s.labels for src in sources for s in src) if cfg.row_prior else None
-    model = PixelSegmenter(net.eval(), cfg.layout, gate, cfg.vote, band)
-    if cfg.fit_crop_bias:
-        model.crop_bias, _ = fit_crop_bias(model, [s for src in sources for s in src])
+    model = PixelSegmenter((net if average is None else average).eval(), cfg.layout, gate, cfg.vote, band)
+    if cfg.fit_crop_bias or cfg.fit_weed_bias:
+        (model.crop_bias, model.weed_bias), _ = fit_bias(
+            model, [s for src in sources for s in src],
+            BIAS_GRID if cfg.fit_crop_bias else (0.0,), WEED_GRID if cfg.fit_weed_bias else (0.0,))
     return model
 
 

@@ -113,5 +113,29 @@ def test_fine_tune_and_row_prior_options(folder, tmp_path, capsys):
     assert _run(["eval", "segmentation", "--data", str(folder), "--model", str(tuned), "--crop-bias", "0.25",
                  "--json"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["crop_bias"] == 0.25
+    assert _run(["eval", "segmentation", "--data", str(folder), "--model", str(tuned), "--weed-bias", "-0.5",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["weed_bias"] == -0.5
     with pytest.raises(SystemExit, match="row-prior"):
         _run(["eval", "segmentation", "--data", str(folder), "--model", str(base), "--row-prior"])
+
+
+def test_ema_weed_bias_and_class_power_options(folder, tmp_path):
+    import torch
+
+    from nodes.segmentation.calibrate import BIAS_GRID, WEED_GRID
+
+    plain, ema = tmp_path / "plain.pt", tmp_path / "ema.pt"
+    common = ["--data", str(folder), "--epochs", "2", "--steps", "2", "--batch", "2", "--crop", "64", "--width", "4"]
+    assert _run(["train", "segmentation", "--out", str(plain), *common]) == 0
+    assert _run(["train", "segmentation", "--out", str(ema), *common, "--ema", "0.9", "--class-power", "0.5",
+                 "--fit-crop-bias", "--fit-weed-bias"]) == 0
+    a, b = (torch.load(p, weights_only=True) for p in (plain, ema))
+    assert b["meta"]["config"]["ema"] == 0.9 and b["meta"]["config"]["class_power"] == 0.5
+    assert b["crop_bias"] in BIAS_GRID and b["weed_bias"] in WEED_GRID and a["weed_bias"] == 0.0
+    # the shipped weights are the average, not the last ones (the checkpoint keeps both)
+    ckpt = torch.load(ema.with_suffix(".ckpt"), weights_only=True)
+    assert all(torch.equal(b["state"][k], ckpt["ema"][k]) for k in b["state"])
+    assert any(not torch.equal(b["state"][k], ckpt["state"][k]) for k in b["state"] if "weight" in k)
+    with pytest.raises(ValueError, match="ema"):
+        _run(["train", "segmentation", "--out", str(ema), *common, "--ema", "1.5"])

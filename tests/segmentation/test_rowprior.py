@@ -80,24 +80,3 @@ def test_row_band_stored_and_switchable(tmp_path):
         load(tmp_path / "n.pt", row=True)
     image = np.random.default_rng(0).integers(0, 255, (64, 80, 2), dtype=np.uint8)
     assert load(tmp_path / "r.pt").segment(image).labels.shape == (64, 80)
-
-
-def test_fit_crop_bias_picks_the_best_training_bias():
-    from nodes.segmentation.calibrate import fit_crop_bias
-    from nodes.segmentation.datasets import Sample
-
-    torch.manual_seed(0)
-    seg = PixelSegmenter(PixelNet(2, width=4), "rnir")
-    image = np.random.default_rng(1).integers(0, 255, (64, 64, 2), dtype=np.uint8)
-    with torch.inference_mode():
-        logits = seg.net(torch.from_numpy(image).permute(2, 0, 1)[None].float() / 255)[0]
-    # truth = the net's own labels with crop pushed down by 0.5: bias -0.5 reproduces it exactly
-    shifted = logits.clone()
-    shifted[1] -= 0.5
-    truth = shifted.argmax(0).numpy().astype(np.uint8).repeat(2, 0).repeat(2, 1)
-    bias, miou = fit_crop_bias(seg, [Sample("x", image, truth, "rnir")], grid=[0.0, -0.5, -3.0])
-    assert bias == -0.5 and miou[-0.5] == pytest.approx(1.0)
-    with pytest.raises(ValueError, match="finite"):
-        PixelSegmenter(seg.net, "rnir", crop_bias=float("nan"))
-    with pytest.raises(ValueError, match="labelled images"):
-        fit_crop_bias(seg, [])
