@@ -34,6 +34,9 @@ def X(k: int) -> int:
     return gtsam.symbol("x", k)
 
 
+DEM_BIAS = gtsam.symbol("d", 0)   # the DEM's vertical offset b (one scalar for the whole map)
+
+
 def _lerp(a: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
     return (1.0 - w) * a + w * b
 
@@ -130,6 +133,9 @@ class MultiCueEstimator:
         self.smoother = gtsam.IncrementalFixedLagSmoother(self.p.window_s, params)
         self._window_first = 0
         self._fresh: list[int] = []
+        self.dem_bias: float | None = None          # estimate of b once the first DEM factor is in
+        self.batch_dem_bias: float | None = None    # the batch's estimate of b
+        self._new_values = gtsam.Values()           # extra variables that enter with the next update
 
     # ------------------------------------------------------------------ input
     def _push(self, stream: str, t: float, value: np.ndarray) -> bool:
@@ -323,7 +329,10 @@ class MultiCueEstimator:
             result = self._update(ready, graph, values, stamps, start)
             for _ in range(INIT_ITERATIONS):   # iSAM2 makes one Gauss-Newton step per update: converge first
                 self.smoother.update()
-            self.poses[:len(ready)] = gtsam.utilities.extractPose3(self.smoother.calculateEstimate())
+            estimate = self.smoother.calculateEstimate()
+            self.poses[:len(ready)] = gtsam.utilities.extractPose3(estimate)
+            if self.dem_bias is not None:
+                self.dem_bias = float(estimate.atVector(DEM_BIAS)[0])
             return result
         start = time.process_time()
         prev = self.nodes[-1]
@@ -335,11 +344,18 @@ class MultiCueEstimator:
 
     def _update(self, new: list[NodeData], graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
                 stamps: dict[int, float], start: float) -> list[int]:
+        values.insert(self._new_values)
+        self._new_values = gtsam.Values()
+        if self.dem_bias is not None:   # the map-wide offset stays in the window for the whole run
+            stamps[DEM_BIAS] = max(stamps.values())
         self.smoother.update(graph, values, stamps)
         self.nodes.extend(new)
         self.stamps.extend(n.t for n in new)
         self._fresh.extend(n.k for n in new)
-        est = gtsam.utilities.extractPose3(self.smoother.calculateEstimate())
+        estimate = self.smoother.calculateEstimate()
+        est = gtsam.utilities.extractPose3(estimate)
+        if self.dem_bias is not None:
+            self.dem_bias = float(estimate.atVector(DEM_BIAS)[0])
         k_last = new[-1].k
         if len(self.poses) <= k_last:
             self.poses = np.vstack([self.poses, np.zeros((max(256, len(new)), 12))])
@@ -393,8 +409,11 @@ class MultiCueEstimator:
         else:
             self._binary_factors(prev, nd, lin, graph)
         if nd.gps is not None:
-            scale = F.gps_information_scale(nd.gps[15], nd.t - prev.t if prev is not None else p.max_gap_s)
-            self._add_factor(graph, F.gps_factor(X(k), nd.gps[:3], scale * nd.gps[3:12].reshape(3, 3),
+            dt = nd.t - prev.t if prev is not None else p.max_gap_s
+            root = np.sqrt([F.gps_information_scale(nd.gps[15], dt)] * 2
+                           + [F.gps_information_scale(p.gps_tau_vertical_factor * nd.gps[15], dt)])
+            cov = root[:, None] * nd.gps[3:12].reshape(3, 3) * root[None, :]
+            self._add_factor(graph, F.gps_factor(X(k), nd.gps[:3], cov,
                                                  nd.gps[12:15], p.gps_kernel, p.gps_kernel_k), "gps")
         if nd.up is not None:
             self._add_factor(graph, F.attitude_factor(X(k), nd.up, p.imu_sigma_rad), "imu")
@@ -439,30 +458,45 @@ class MultiCueEstimator:
             return
         x, y = pose.translation()[:2]
         h = float(self.dem.at(x, y))
-        gx, gy = (float(g) for g in self.dem.gradient(x, y))
         if not np.isfinite(h):
             self.counters["dem_outside"] += 1
             return
-        self._add_factor(graph, F.dem_prior(X(k), lin, h, gx, gy, self.p.dem_sigma_m, self.p.base_height_m), "dem")
+        bias_key = None
+        if self.p.dem_bias_sigma_m > 0:
+            bias_key = DEM_BIAS
+            if self.dem_bias is None:   # the first DEM factor brings the offset variable and its prior
+                self.dem_bias = 0.0
+                self._new_values.insert(DEM_BIAS, np.zeros(1))
+                self._add_factor(graph, F.dem_bias_prior(DEM_BIAS, self.p.dem_bias_sigma_m), "dem_bias")
+            lin.insert(DEM_BIAS, np.array([self.dem_bias]))
+        self._add_factor(graph, F.dem_prior(X(k), lin, h, self.p.dem_sigma_m, self.p.base_height_m, bias_key), "dem")
         self.linear_specs.append(("dem", k))
 
     def _mrf_rows(self, nd: NodeData, lin: gtsam.Values, graph: gtsam.NonlinearFactorGraph) -> None:
         """MRF factors to the spatially nearest nodes of adjacent rows (other passes).
 
-        Online the neighbour is held at its current estimate (a unary factor on the new node): a
-        binary factor to a node one row back closes a loop that makes the fixed-lag smoother's
-        marginals dense (measured: seconds per update). The batch uses the binary form.
+        The batch adds them as binary factors (both directions of the coupling). Online, a binary
+        factor to a node one row back closes a loop that makes the fixed-lag smoother's marginals
+        dense (measured: seconds per update), so the neighbour is held at its estimate (a unary
+        factor on the new node) — but only when an RTK-grade fix anchored its altitude (GPS vertical
+        sigma <= ``mrf_hold_sigma_m``). A neighbour whose altitude came from PPP and the DEM carries
+        the errors of its time (GPS bias, DEM offset not yet known); holding it echoes them into
+        every later row (measured: PPP sliding RMSE 0.97 m with the hold, 0.66 m without).
         """
         last = len(self.nodes)
         if last == 0:
             return
-        ids = np.arange(last)
-        xy = lin.atPose3(X(nd.k)).translation()[:2]
-        for j, d in row_neighbours(self.poses[:last, 9:11], ids, xy, nd.k, self.p.mrf_radius_m,
-                                   self.p.mrf_min_gap_nodes, self.p.mrf_rows):
-            self._add_factor(graph, F.mrf_prior(X(nd.k), lin, float(self.poses[j, 11]), self.p.mrf_sigma_m, d),
-                             "mrf")
+        pose = lin.atPose3(X(nd.k))
+        for j, d in row_neighbours(self.poses[:last, 9:11], np.arange(last), pose.translation()[:2], nd.k,
+                                   self.p.mrf_radius_m, self.p.mrf_min_gap_nodes, self.p.mrf_rows):
             self.linear_specs.append(("mrf", j, nd.k, d))
+            gps = self.nodes[j].gps
+            if gps is not None and gps[11] <= self.p.mrf_hold_sigma_m ** 2:
+                self._add_factor(graph, F.mrf_prior(X(nd.k), lin, float(self.poses[j, 11]), self.p.mrf_sigma_m, d),
+                                 "mrf")
+                self.counters["mrf_held"] += 1
+            else:
+                self.counters["factor_mrf"] += 1   # batch only
 
     # ------------------------------------------------------------------ output
     def take_new(self) -> list[int]:
@@ -498,11 +532,11 @@ class MultiCueEstimator:
         if dem_keys and self.dem is not None:
             xy = np.array([values.atPose3(X(k)).translation()[:2] for k in dem_keys])
             heights = self.dem.at(xy[:, 0], xy[:, 1])
-            gx, gy = self.dem.gradient(xy[:, 0], xy[:, 1])
-            for k, h, ax, ay in zip(dem_keys, heights, gx, gy, strict=True):
+            bias_key = DEM_BIAS if values.exists(DEM_BIAS) else None
+            for k, h in zip(dem_keys, heights, strict=True):
                 if np.isfinite(h):
-                    graph.add(F.dem_prior(X(k), values, float(h), float(ax), float(ay), self.p.dem_sigma_m,
-                                          self.p.base_height_m))
+                    graph.add(F.dem_prior(X(k), values, float(h), self.p.dem_sigma_m, self.p.base_height_m,
+                                          bias_key))
         for spec in self.linear_specs:
             if spec[0] == "mrf":
                 _, i, j, d = spec
@@ -517,6 +551,8 @@ class MultiCueEstimator:
         values = gtsam.Values()
         for n in self.nodes:
             values.insert(X(n.k), self.pose(n.k))
+        if self.dem_bias is not None:
+            values.insert(DEM_BIAS, np.array([self.dem_bias]))
         start = time.process_time()
         n_factors = 0
         for _ in range(self.p.batch_passes):
@@ -528,6 +564,8 @@ class MultiCueEstimator:
             values = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
         seconds = time.process_time() - start
         poses = gtsam.utilities.extractPose3(values)
+        if self.dem_bias is not None:
+            self.batch_dem_bias = float(values.atVector(DEM_BIAS)[0])
         if not np.all(np.isfinite(poses)):
             raise FloatingPointError("the batch estimate became non-finite")
         return poses, n_factors, seconds

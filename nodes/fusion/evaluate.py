@@ -102,7 +102,8 @@ def run_graph(records: list[tuple[str, Any]], params: FusionParams, mode: str) -
     if mode == "batch":
         poses, n_factors, batch_s = est.batch()
     ms = np.asarray(est.update_ms)
-    return {"stamps": stamps, "xyz": poses[:, 9:12], "arrival_xyz": np.asarray(est.arrival_xyz),
+    dem_bias = est.batch_dem_bias if mode == "batch" else est.dem_bias
+    return {"stamps": stamps, "xyz": poses[:, 9:12], "arrival_xyz": np.asarray(est.arrival_xyz), "dem_bias_m": dem_bias,
             "nodes": len(stamps), "factors": int(n_factors),
             "update_ms_p50": float(np.percentile(ms, 50)), "update_ms_p99": float(np.percentile(ms, 99)),
             "batch_s": batch_s, "counters": {k: int(v) for k, v in sorted(est.counters.items())}}
@@ -163,5 +164,6 @@ def evaluate(path: str | Path, params: FusionParams, mode: str = "batch", baseli
     result.update(metrics(run["stamps"], run["xyz"], truth, gps_rmse))
     if "arrival_xyz" in run:   # the causal online estimate (what /ugv/pose carries), not the smoother output
         result["rmse_arrival_m"] = metrics(run["stamps"], run["arrival_xyz"], truth, gps_rmse)["rmse_m"]
+        result["dem_bias_m"] = run["dem_bias_m"]   # the estimated DEM vertical offset (None without the state)
     result.update({k: run[k] for k in ("update_ms_p50", "update_ms_p99", "batch_s", "counters")})
     return result

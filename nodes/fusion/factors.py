@@ -122,21 +122,30 @@ def _linear(keys: list[int], rows: list[np.ndarray], residual: float, sigma: flo
     """r + J delta as a LinearContainerFactor linearized at ``values`` (which holds ``keys``)."""
     model = gtsam.noiseModel.Isotropic.Sigma(1, sigma)
     b = np.array([-residual])
-    if len(keys) == 1:
-        jf = gtsam.JacobianFactor(keys[0], rows[0].reshape(1, 6), b, model)
-    else:
-        jf = gtsam.JacobianFactor(keys[0], rows[0].reshape(1, 6), keys[1], rows[1].reshape(1, 6), b, model)
-    return gtsam.LinearContainerFactor(jf, values)
+    blocks = [arg for key, row in zip(keys, rows, strict=True) for arg in (key, np.asarray(row).reshape(1, -1))]
+    return gtsam.LinearContainerFactor(gtsam.JacobianFactor(*blocks, b, model), values)
 
 
-def dem_prior(k: int, values: gtsam.Values, height: float, grad_x: float, grad_y: float, sigma_m: float,
-              base_height_m: float = 0.0) -> gtsam.LinearContainerFactor:
-    """DEM altitude prior r = z - (h(x, y) + base_height), bilinear h, linearized at ``values[k]`` (3.2.2)."""
+def dem_bias_prior(key: int, sigma_m: float) -> gtsam.PriorFactorVector:
+    """Prior on the DEM's vertical offset b (a public DEM's datum offset is unknown, metre-level): b ~ N(0, sigma²)."""
+    return gtsam.PriorFactorVector(key, np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, sigma_m))
+
+
+def dem_prior(k: int, values: gtsam.Values, height: float, sigma_m: float, base_height_m: float = 0.0,
+              bias_key: int | None = None) -> gtsam.LinearContainerFactor:
+    """DEM altitude prior r = z - (h(x, y) + base_height + b) (3.2.2), linearized at ``values``.
+
+    The height h is read at the node's current (x, y) and held there: a 10 m DEM with metre-level
+    correlated error has slope errors as large as the relief's slopes, so h_x, h_y would pull x, y
+    along the error (measured: PPP x error 0.34 -> 0.21 m without them). ``bias_key`` adds the DEM's
+    unknown vertical offset b (a Vector1 in ``values``) to the residual.
+    """
     pose = values.atPose3(k)
-    r = pose.rotation().matrix()
-    row = np.concatenate([np.zeros(3), r[2] - grad_x * r[0] - grad_y * r[1]])
     residual = float(pose.translation()[2] - height - base_height_m)
-    return _linear([k], [row], residual, sigma_m, values)
+    if bias_key is None:
+        return _linear([k], [_z_row(pose)], residual, sigma_m, values)
+    residual -= float(values.atVector(bias_key)[0])
+    return _linear([k, bias_key], [_z_row(pose), -np.ones(1)], residual, sigma_m, values)
 
 
 def mrf_factor(ki: int, kj: int, values: gtsam.Values, sigma_m: float,

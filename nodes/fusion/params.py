@@ -9,7 +9,8 @@ POSITIVE = (
     "node_spacing_m", "window_s", "latency_s", "max_gap_s", "max_speed_m_s", "wo_sigma_xy", "wo_sigma_yaw",
     "vo_sigma_rot", "vo_sigma_xy", "vo_sigma_z", "amm_sigma_lateral_m", "amm_sigma_z_m", "amm_sigma_tilt_rad",
     "gps_kernel_k", "imu_sigma_rad", "level_sigma_rad", "dem_sigma_m", "mrf_sigma_m", "mrf_radius_m", "lidar_voxel_m",
-    "lidar_max_corr_m", "lidar_gate_m", "lidar_gate_rad", "init_distance_m",
+    "lidar_max_corr_m", "lidar_gate_m", "lidar_gate_rad", "init_distance_m", "mrf_hold_sigma_m",
+    "gps_tau_vertical_factor",
 )
 
 
@@ -51,14 +52,17 @@ class FusionParams:
     gps_tau_fix_s: float = 0.0
     gps_tau_float_s: float = 0.0
     gps_tau_standalone_s: float = 20.0
+    gps_tau_vertical_factor: float = 1.0   # the vertical error's correlation time, times the horizontal one
     imu_sigma_rad: float = 0.01
     level_sigma_rad: float = 0.1         # roll/pitch prior of a ground robot when the IMU cue is off
     dem_sigma_m: float = 1.0            # the DEM's metre-level error (2.5 m measured: see docs, scan)
+    dem_bias_sigma_m: float = 0.5       # prior on the DEM's unknown vertical offset (a state); 0 = no offset state
     base_height_m: float = 0.0           # height of base_link above the terrain
     mrf_sigma_m: float = 0.05
     mrf_radius_m: float = 1.5            # neighbours of other rows searched within this distance
     mrf_min_gap_nodes: int = 10          # nodes closer in sequence are not 'another row'
     mrf_rows: int = 2                    # nearest node of at most this many other passes
+    mrf_hold_sigma_m: float = 0.5        # online, hold an other-row neighbour only if its GPS vertical sigma <= this
     lidar_every: int = 5                 # at most one scan node every this many nodes
     lidar_accumulate: int = 5            # scans accumulated (with VO / odometry) into a submap
     lidar_voxel_m: float = 0.1
@@ -74,7 +78,7 @@ class FusionParams:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and value > 0 and value < float("inf")):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        for name in ("gps_tau_fix_s", "gps_tau_float_s", "gps_tau_standalone_s"):
+        for name in ("gps_tau_fix_s", "gps_tau_float_s", "gps_tau_standalone_s", "dem_bias_sigma_m"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and 0 <= value < float("inf")):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")

@@ -122,6 +122,23 @@ def test_gps_status_selects_the_correlation_inflation(run: Run) -> None:
     assert variances[0][0] == pytest.approx(0.01 * 2 * 20.0 / variances[0][1])
 
 
+def test_vertical_correlation_time_factor(run: Run) -> None:
+    """gps_tau_vertical_factor stretches only the vertical correlation time of a standalone fix."""
+    est = MultiCueEstimator(FusionParams(cues="gps,wo", gps_kernel="none", gps_tau_standalone_s=20.0,
+                                         gps_tau_vertical_factor=3.0))
+    gi = 0
+    for i, t in enumerate(run.t):
+        while gi < len(run.gps_t) and run.gps_t[gi] <= t:
+            est.add_gps(run.gps_t[gi], run.gps[gi], np.eye(3) * 0.01, run.lever, 0)
+            gi += 1
+        est.add_wheel_odom(t, *run.wo[i])
+    gps = [est.graph.at(i) for i in range(est.graph.size()) if isinstance(est.graph.at(i), gtsam.GPSFactorArm)]
+    k = gtsam.Symbol(gps[10].keys()[0]).index()
+    dt = est.stamps[k] - est.stamps[k - 1]
+    cov = np.linalg.inv(gps[10].noiseModel().information())
+    np.testing.assert_allclose(np.diag(cov), 0.01 * 2 * np.array([20.0, 20.0, 60.0]) / dt, rtol=1e-9)
+
+
 def rmse(run: Run, stamps: np.ndarray, xyz: np.ndarray) -> float:
     gt = np.column_stack([np.interp(stamps, run.t, run.gt_xyz[:, i]) for i in range(3)])
     return float(np.sqrt(np.mean(np.sum((xyz - gt) ** 2, axis=1))))
@@ -148,6 +165,22 @@ def test_multi_cue_graph_beats_raw_gps(run: Run) -> None:
     assert est.counters["factor_mrf"] > len(stamps)          # sequential + other-row neighbours
     assert est.counters["factor_dem"] == len(stamps)
     assert n_factors == sum(v for k, v in est.counters.items() if k.startswith("factor_"))
+    assert est.counters["factor_dem_bias"] == 1                   # one offset state for the whole map
+    assert est.batch_dem_bias == pytest.approx(-0.2, abs=0.05)    # the test DEM sits 0.2 m above the terrain
+    assert est.dem_bias == pytest.approx(-0.2, abs=0.1)
+
+
+def test_other_row_neighbours_are_held_online_only_under_rtk_grade_altitude(run: Run) -> None:
+    """Online, an other-row MRF neighbour is held at its estimate only when an RTK-grade GPS fix fixed its
+    altitude; with metre-level fixes it waits for the batch (its binary factor is recorded either way)."""
+    counts = {}
+    for cov_scale in (1.0, 100.0):   # GPS sigma 0.1 m (held) and 1 m (not held)
+        est = MultiCueEstimator(FusionParams(cues="gps,wo,imu,amm,dem,mrf"))
+        feed(est, run, cov_scale)
+        other_rows = sum(1 for spec in est.linear_specs if spec[0] == "mrf" and spec[2] - spec[1] > 1)
+        counts[cov_scale] = (est.counters["mrf_held"], other_rows)
+    assert counts[1.0][1] > 10 and counts[1.0][0] == counts[1.0][1]
+    assert counts[100.0][1] > 10 and counts[100.0][0] == 0
 
 
 def test_cues_switch_off(run: Run) -> None:

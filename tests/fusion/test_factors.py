@@ -145,21 +145,41 @@ def _dem() -> GridMap:
     return GridMap.from_xy_array(0.05 * gx - 0.03 * gy + 0.01 * gx * gy, xs[0], ys[0], 2.0, "elevation")
 
 
-def test_dem_prior_linearizes_the_bilinear_surface() -> None:
+def test_dem_prior_is_the_altitude_above_the_surface_at_the_held_xy() -> None:
     layer = _dem().layer("elevation")
     x, y = P1.translation()[:2]
     h = float(layer.at(x, y))
-    gx, gy = (float(g) for g in layer.gradient(x, y))
     lin = _values(P1)
-    f = F.dem_prior(K1, lin, h, gx, gy, 0.5)
+    f = F.dem_prior(K1, lin, h, 0.5)
     assert f.error(lin) == pytest.approx(0.5 * ((P1.translation()[2] - h) / 0.5) ** 2)
 
-    def residual(pose: gtsam.Pose3) -> float:
-        t = pose.translation()
-        return (t[2] - float(layer.at(t[0], t[1]))) / 0.5
+    def residual(pose: gtsam.Pose3) -> float:   # h read at the linearization point's (x, y): z-only
+        return (pose.translation()[2] - h) / 0.5
 
     num = np.array([(residual(P1.retract(e * 1e-6)) - residual(P1.retract(-e * 1e-6))) / 2e-6 for e in np.eye(6)])
     np.testing.assert_allclose(f.linearize(lin).jacobian()[0][0], num, atol=1e-6)
+    assert np.linalg.norm(num[3:5] * 0.5) > 0.01   # the tilted body still moves z with its own x, y
+
+
+def test_dem_prior_with_the_offset_state() -> None:
+    bias = gtsam.symbol("d", 0)
+    lin = _values(P1)
+    lin.insert(bias, np.array([0.3]))
+    h = 0.7
+    f = F.dem_prior(K1, lin, h, 0.5, base_height_m=0.1, bias_key=bias)
+    r = (P1.translation()[2] - h - 0.1 - 0.3) / 0.5
+    assert f.error(lin) == pytest.approx(0.5 * r**2)
+    jf = f.linearize(lin)
+    a, b = jf.jacobian()
+    assert list(jf.keys()) == [K1, bias]
+    np.testing.assert_allclose(a[0, 6], -1.0 / 0.5)   # d r / d b
+    np.testing.assert_allclose(-b[0], r)
+    # a shifted offset moves the residual one for one
+    moved = gtsam.Values(lin)
+    moved.update(bias, np.array([0.3 + P1.translation()[2] - h - 0.1 - 0.3]))
+    assert f.error(moved) == pytest.approx(0.0, abs=1e-12)
+    prior = F.dem_bias_prior(bias, 0.5)
+    assert prior.error(lin) == pytest.approx(0.5 * (0.3 / 0.5) ** 2)
 
 
 def test_mrf_factor_world_altitude_weighted_by_distance() -> None:

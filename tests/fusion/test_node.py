@@ -77,6 +77,7 @@ def test_eval_localization_json(short_recording: Path, capsys: pytest.CaptureFix
     assert result["nodes"] > 40 and len(result["err_xyz_m"]) == 3
     assert result["rmse_m"] < result["rmse_gps_m"]
     assert 0 < result["rmse_arrival_m"] < result["rmse_gps_m"]   # the causal estimate, reported beside
+    assert result["dem_bias_m"] is None                          # no DEM cue, no offset state
     assert result["improvement"] == pytest.approx(1 - result["rmse_m"] / result["rmse_gps_m"])
     assert commands.run(["eval", "localization", "--recording", str(short_recording), "--baseline", "ekf",
                          "--json"]) == 0
