@@ -481,7 +481,8 @@ class MultiCueEstimator:
         factor on the new node) — but only when an RTK-grade fix anchored its altitude (GPS vertical
         sigma <= ``mrf_hold_sigma_m``). A neighbour whose altitude came from PPP and the DEM carries
         the errors of its time (GPS bias, DEM offset not yet known); holding it echoes them into
-        every later row (measured: PPP sliding RMSE 0.97 m with the hold, 0.66 m without).
+        every later row (measured over 12 PPP datasets: mean sliding improvement 0.552 with the hold,
+        0.630 without; docs/localization.md).
         """
         last = len(self.nodes)
         if last == 0:
