@@ -8,6 +8,7 @@ runs once per image, only the decision is repeated per grid point).
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterable
 
 import numpy as np
@@ -32,7 +33,8 @@ def fit_bias(model: PixelSegmenter, samples: list[Sample], crop_grid: Iterable[f
     miou = {}
     for c in crop_grid:
         for w in weed_grid:
-            trial = PixelSegmenter(model.net, model.layout, model.ndvi_gate, model.vote, model.row_band, c, w)
+            trial = copy.copy(model)   # same net, gate table and row band; only the biases differ
+            trial.crop_bias, trial.weed_bias = c, w
             cm = sum(confusion(s.labels, trial.decide(s.image, z).labels) for s, z in zip(samples, logits, strict=True))
             miou[c, w] = scores(cm)["miou"]
     return max(miou, key=lambda cw: (miou[cw], -abs(cw[0]) - abs(cw[1]))), miou
