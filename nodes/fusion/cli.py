@@ -13,7 +13,10 @@ from nodes.fusion.params import ALL_CUES, FusionParams
 def _eval_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--recording", required=True, type=Path, help="rosbag2-style MCAP with the UGV topics")
     parser.add_argument("--cues", default=",".join(ALL_CUES), help=f"comma-separated subset of {','.join(ALL_CUES)}")
-    parser.add_argument("--mode", choices=("batch", "sliding"), default="batch")
+    parser.add_argument("--mode", choices=("batch", "sliding", "causal"), default="batch",
+                        help="batch LM over the whole run; the sliding window's output (each node as it leaves "
+                             "the window); causal: the bound for any causal estimator, each node from a batch "
+                             "over the data received until it leaves the window")
     parser.add_argument("--baseline", choices=("ekf",), default=None, help="evaluate the EKF baseline instead")
     parser.add_argument("--window-s", type=float, default=None, help="sliding-window lag [s]")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",

@@ -85,25 +85,72 @@ def raw_gps_rmse(records: list[tuple[str, Any]], truth: Truth) -> float:
     return float(np.sqrt(np.mean(np.square(errors))))
 
 
+MODES = ("batch", "sliding", "causal")
+CAUSAL_EVERY_NODES = 50   # the causal bound re-solves the batch every this many nodes (~25 s of driving)
+
+
+class CausalBatch:
+    """What any causal estimator with this model could reach: each node's estimate from a batch over the
+    data received until it leaves the window (the time the sliding mode reports it).
+
+    The batch is re-solved every ``every`` nodes, so a node may see up to that many nodes of later data:
+    an optimistic bound. Comparing the sliding window with it separates what the fixed-lag smoother loses
+    from what only the future could tell.
+    """
+
+    def __init__(self, est: MultiCueEstimator, every: int = CAUSAL_EVERY_NODES) -> None:
+        self.est, self.every = est, every
+        self.solved_at = 0
+        self.xyz: dict[int, np.ndarray] = {}
+        self.seconds = 0.0
+
+    def step(self) -> None:
+        """Call after each message: re-solves once ``every`` new nodes are in."""
+        if len(self.est.nodes) >= self.solved_at + self.every:
+            self.solved_at = len(self.est.nodes)
+            self._harvest(final=False)
+
+    def finish(self) -> np.ndarray:
+        """Positions (N, 3) of every node: the nodes still in the last window from the full batch."""
+        self._harvest(final=True)
+        return np.array([self.xyz[k] for k in range(len(self.est.stamps))])
+
+    def _harvest(self, final: bool) -> None:
+        poses, _, seconds = self.est.batch()
+        self.seconds += seconds
+        left = self.est.stamps[-1] - self.est.p.window_s
+        for k, t in enumerate(self.est.stamps):
+            if k not in self.xyz and (final or t <= left):
+                self.xyz[k] = poses[k, 9:12].copy()
+
+
 def run_graph(records: list[tuple[str, Any]], params: FusionParams, mode: str) -> dict[str, Any]:
-    """Feed the recording through the estimator (sliding window); ``mode`` 'batch' adds the LM pass."""
-    if mode not in ("sliding", "batch"):
-        raise ValueError(f"mode must be 'sliding' or 'batch', got {mode!r}")
+    """Feed the recording through the estimator (sliding window); ``mode`` 'batch' adds the LM pass,
+    'causal' the causal bound (``CausalBatch``; ``batch_s`` is then the sum of its batches)."""
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     est = MultiCueEstimator(params)
     feeder = Feeder(est)
+    causal = CausalBatch(est) if mode == "causal" else None
     for topic, msg in records:
         kind = TOPIC_KINDS.get(topic)
         if kind is not None:
             feeder.feed(kind, msg)
+            if causal is not None:
+                causal.step()
     if not est.nodes:
         raise EvaluationError(f"no graph node was initialized (counters: {dict(est.counters)})")
     stamps, poses = est.trajectory()
+    xyz = poses[:, 9:12]
     n_factors, batch_s = sum(v for k, v in est.counters.items() if k.startswith("factor_")), 0.0
     if mode == "batch":
         poses, n_factors, batch_s = est.batch()
+        xyz = poses[:, 9:12]
+    elif causal is not None:
+        xyz, batch_s = causal.finish(), causal.seconds
     ms = np.asarray(est.update_ms)
-    dem_bias = est.batch_dem_bias if mode == "batch" else est.dem_bias
-    return {"stamps": stamps, "xyz": poses[:, 9:12], "arrival_xyz": np.asarray(est.arrival_xyz), "dem_bias_m": dem_bias,
+    dem_bias = est.dem_bias if mode == "sliding" else est.batch_dem_bias
+    return {"stamps": stamps, "xyz": xyz, "arrival_xyz": np.asarray(est.arrival_xyz), "dem_bias_m": dem_bias,
             "nodes": len(stamps), "factors": int(n_factors),
             "update_ms_p50": float(np.percentile(ms, 50)), "update_ms_p99": float(np.percentile(ms, 99)),
             "batch_s": batch_s, "counters": {k: int(v) for k, v in sorted(est.counters.items())}}
