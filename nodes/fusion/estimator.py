@@ -465,9 +465,10 @@ class MultiCueEstimator:
         if self.p.dem_bias_sigma_m > 0:
             bias_key = DEM_BIAS
             if self.dem_bias is None:   # the first DEM factor brings the offset variable and its prior
-                self.dem_bias = 0.0
-                self._new_values.insert(DEM_BIAS, np.zeros(1))
-                self._add_factor(graph, F.dem_bias_prior(DEM_BIAS, self.p.dem_bias_sigma_m), "dem_bias")
+                self.dem_bias = self.p.dem_bias_mean_m
+                self._new_values.insert(DEM_BIAS, np.array([self.dem_bias]))
+                self._add_factor(graph, F.dem_bias_prior(DEM_BIAS, self.p.dem_bias_sigma_m, self.p.dem_bias_mean_m),
+                                 "dem_bias")
             lin.insert(DEM_BIAS, np.array([self.dem_bias]))
         self._add_factor(graph, F.dem_prior(X(k), lin, h, self.p.dem_sigma_m, self.p.base_height_m, bias_key), "dem")
         self.linear_specs.append(("dem", k))

@@ -126,9 +126,10 @@ def _linear(keys: list[int], rows: list[np.ndarray], residual: float, sigma: flo
     return gtsam.LinearContainerFactor(gtsam.JacobianFactor(*blocks, b, model), values)
 
 
-def dem_bias_prior(key: int, sigma_m: float) -> gtsam.PriorFactorVector:
-    """Prior on the DEM's vertical offset b (a public DEM's datum offset is unknown, metre-level): b ~ N(0, sigma²)."""
-    return gtsam.PriorFactorVector(key, np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, sigma_m))
+def dem_bias_prior(key: int, sigma_m: float, mean_m: float = 0.0) -> gtsam.PriorFactorVector:
+    """Prior on the DEM's vertical offset b: b ~ N(mean, sigma²). A public DEM's datum offset is unknown
+    and metre-level (mean 0); an earlier RTK survey of the same field measures it (its batch b)."""
+    return gtsam.PriorFactorVector(key, np.array([mean_m]), gtsam.noiseModel.Isotropic.Sigma(1, sigma_m))
 
 
 def dem_prior(k: int, values: gtsam.Values, height: float, sigma_m: float, base_height_m: float = 0.0,

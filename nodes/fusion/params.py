@@ -57,6 +57,7 @@ class FusionParams:
     level_sigma_rad: float = 0.1         # roll/pitch prior of a ground robot when the IMU cue is off
     dem_sigma_m: float = 3.0            # per node; the DEM error is correlated along the track (docs: PPP across seeds)
     dem_bias_sigma_m: float = 0.5       # prior on the DEM's unknown vertical offset (a state); 0 = no offset state
+    dem_bias_mean_m: float = 0.0        # its prior mean: 0, or the b an earlier RTK survey of the field found
     base_height_m: float = 0.0           # height of base_link above the terrain
     mrf_sigma_m: float = 0.05
     mrf_radius_m: float = 1.5            # neighbours of other rows searched within this distance
@@ -82,6 +83,8 @@ class FusionParams:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and 0 <= value < float("inf")):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not (isinstance(self.dem_bias_mean_m, int | float) and abs(self.dem_bias_mean_m) < float("inf")):
+            raise ValueError(f"dem_bias_mean_m must be a finite number, got {self.dem_bias_mean_m!r}")
         if self.gps_kernel not in ("huber", "cauchy", "none"):
             raise ValueError(f"gps_kernel must be 'huber', 'cauchy' or 'none', got {self.gps_kernel!r}")
         for name in ("mrf_min_gap_nodes", "mrf_rows", "lidar_every", "lidar_accumulate", "batch_passes"):

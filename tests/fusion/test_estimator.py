@@ -80,6 +80,8 @@ def test_params_validation() -> None:
         FusionParams(gps_kernel="tukey")
     with pytest.raises(ValueError, match="gps_tau_standalone_s"):
         FusionParams(gps_tau_standalone_s=-1.0)
+    with pytest.raises(ValueError, match="dem_bias_mean_m"):
+        FusionParams(dem_bias_mean_m=float("nan"))
     p = FusionParams(gps_tau_fix_s=1.0, gps_tau_float_s=2.0, gps_tau_standalone_s=3.0)
     assert [p.gps_tau_s(s) for s in (2, 1, 0)] == [1.0, 2.0, 3.0]
 
@@ -168,6 +170,23 @@ def test_multi_cue_graph_beats_raw_gps(run: Run) -> None:
     assert est.counters["factor_dem_bias"] == 1                   # one offset state for the whole map
     assert est.batch_dem_bias == pytest.approx(-0.2, abs=0.05)    # the test DEM sits 0.2 m above the terrain
     assert est.dem_bias == pytest.approx(-0.2, abs=0.1)
+
+
+def test_surveyed_dem_offset_prior(run: Run) -> None:
+    """A DEM offset measured by an earlier survey (``dem_bias_mean_m``) sets b's prior: it pins the estimated
+    offset, and a wrong one pulls the altitude its way."""
+    z_err, bias = {}, {}
+    for mean in (-0.2, 0.5):   # the test DEM sits 0.2 m above the terrain: b = -0.2
+        est = MultiCueEstimator(FusionParams(cues="gps,wo,imu,amm,dem,mrf", dem_bias_mean_m=mean,
+                                             dem_bias_sigma_m=0.02))
+        feed(est, run, cov_scale=100.0)   # GPS sigma 1 m
+        poses, _, _ = est.batch()
+        stamps = np.asarray(est.stamps)
+        z_err[mean] = float(np.mean(poses[:, 11] - np.interp(stamps, run.t, run.gt_xyz[:, 2])))
+        bias[mean] = est.batch_dem_bias
+    assert bias[-0.2] == pytest.approx(-0.2, abs=0.03) and bias[0.5] == pytest.approx(0.5, abs=0.03)
+    assert abs(z_err[-0.2]) < 0.05
+    assert z_err[0.5] > z_err[-0.2] + 0.03
 
 
 def test_other_row_neighbours_are_held_online_only_under_rtk_grade_altitude(run: Run) -> None:

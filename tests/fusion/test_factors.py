@@ -180,6 +180,8 @@ def test_dem_prior_with_the_offset_state() -> None:
     assert f.error(moved) == pytest.approx(0.0, abs=1e-12)
     prior = F.dem_bias_prior(bias, 0.5)
     assert prior.error(lin) == pytest.approx(0.5 * (0.3 / 0.5) ** 2)
+    surveyed = F.dem_bias_prior(bias, 0.05, mean_m=-0.2)   # b measured by an earlier survey
+    assert surveyed.error(lin) == pytest.approx(0.5 * (0.5 / 0.05) ** 2)
 
 
 def test_mrf_factor_world_altitude_weighted_by_distance() -> None:
