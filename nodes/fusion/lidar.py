@@ -2,7 +2,8 @@
 
 Every ``lidar_every`` nodes the scan of node j is registered (point-to-plane ICP) against the
 submap of the ``lidar_accumulate`` previous scan nodes, put into the frame of the latest of
-them, node i, with the current (odometry/VO driven) estimates. The initial guess is the
+them, node i, with the current (odometry/VO driven) estimates. Each scan is voxel-filtered and
+gets its normals once, when it arrives; the submap is the union of those clouds, moved. The initial guess is the
 estimated relative pose; the factor's information is that of the point-to-plane residuals of the
 final correspondences (``point_to_plane_information``) divided by the point noise variance and
 thinned to ``INFO_POINTS`` effective points (neighbouring LiDAR points are far from independent),
@@ -32,25 +33,24 @@ MIN_FITNESS = 0.3
 INFO_FLOOR = 1.0   # information added to every direction (sigma 1 m / 1 rad)
 
 
-def _cloud(points: np.ndarray, voxel: float) -> o3d.geometry.PointCloud:
+def cloud(points: np.ndarray, voxel: float) -> o3d.geometry.PointCloud:
+    """Voxel-filtered point cloud with normals (estimated once; moving the cloud rotates them)."""
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
     pc = pc.voxel_down_sample(voxel)
     pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4 * voxel, max_nn=20))
     return pc
 
 
-def register(source: np.ndarray, target: np.ndarray, guess: np.ndarray, voxel: float, max_corr: float
+def register(src: o3d.geometry.PointCloud, tgt: o3d.geometry.PointCloud, guess: np.ndarray, max_corr: float
              ) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """ICP of ``source`` onto ``target`` from the 4x4 ``guess``: (transform, information 6x6, fitness).
-
-    None when the alignment is poor (fitness below MIN_FITNESS).
+    """ICP of ``src`` onto ``tgt`` (clouds with normals) from the 4x4 ``guess``: (transform,
+    information 6x6, fitness). None when the alignment is poor (fitness below MIN_FITNESS).
     """
-    src, tgt = _cloud(source, voxel), _cloud(target, voxel)
     if len(src.points) < 20 or len(tgt.points) < 20:
         return None
     result = o3d.pipelines.registration.registration_icp(
         src, tgt, max_corr, guess, o3d.pipelines.registration.TransformationEstimationPointToPlane(),
-        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=30))
+        o3d.pipelines.registration.ICPConvergenceCriteria(relative_fitness=1e-4, relative_rmse=1e-4, max_iteration=10))
     if result.fitness < MIN_FITNESS:
         return None
     pairs = np.asarray(result.correspondence_set)
@@ -79,20 +79,22 @@ class LidarCue:
     def __init__(self, accumulate: int, voxel_m: float, max_corr_m: float, gate_m: float, gate_rad: float) -> None:
         self.voxel_m, self.max_corr_m = voxel_m, max_corr_m
         self.gate_m, self.gate_rad = gate_m, gate_rad
-        self.recent: deque[tuple[int, np.ndarray]] = deque(maxlen=accumulate)
+        self.recent: deque[tuple[int, o3d.geometry.PointCloud]] = deque(maxlen=accumulate)
 
     def factors(self, est: MultiCueEstimator, nd: NodeData, guesses: dict[int, gtsam.Pose3]
                 ) -> list[gtsam.BetweenFactorPose3]:
         """The registration factor between the latest earlier scan node and ``nd`` (or none)."""
         out = []
-        current = [(k, s) for k, s in self.recent if k not in guesses and k < len(est.nodes)]
+        scan = cloud(nd.scan, self.voxel_m)
+        current = [(k, c) for k, c in self.recent if k not in guesses and k < len(est.nodes)]
         if current:
             i = current[-1][0]
             pose_i = est.pose(i)
-            submap = np.vstack([s @ (pose_i.between(est.pose(k)).rotation().matrix().T)
-                                + pose_i.between(est.pose(k)).translation() for k, s in current])
+            submap = o3d.geometry.PointCloud()
+            for k, c in current:
+                submap += o3d.geometry.PointCloud(c).transform(pose_i.between(est.pose(k)).matrix())
             guess = pose_i.between(guesses[nd.k]).matrix()
-            found = register(nd.scan, submap, guess, self.voxel_m, self.max_corr_m)
+            found = register(scan, submap, guess, self.max_corr_m)
             if found is None:
                 est.counters["lidar_rejected"] += 1
             elif F.vo_failed(gtsam.Pose3(guess).between(gtsam.Pose3(found[0])), 0.0, 0.0, 0.0, self.gate_m,
@@ -102,5 +104,5 @@ class LidarCue:
                 transform, info, _ = found
                 out.append(F.lidar_factor(gtsam.symbol("x", i), gtsam.symbol("x", nd.k),
                                           gtsam.Pose3(transform), info))
-        self.recent.append((nd.k, nd.scan))
+        self.recent.append((nd.k, scan))
         return out

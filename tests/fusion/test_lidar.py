@@ -6,7 +6,7 @@ import gtsam
 import numpy as np
 import pytest
 
-from nodes.fusion.lidar import register
+from nodes.fusion.lidar import cloud, register
 from nodes.fusion.mapping import VoxelMap
 
 
@@ -31,7 +31,7 @@ def test_icp_recovers_known_motion_with_information() -> None:
     motion = gtsam.Pose3(gtsam.Rot3.Yaw(0.03), np.array([0.3, 0.04, 0.0]))   # source frame in target frame
     source = (target - motion.translation()) @ motion.rotation().matrix()    # target points seen from there
     source += rng.normal(0, 0.005, source.shape)
-    found = register(source, target, np.eye(4), 0.05, 0.5)
+    found = register(cloud(source, 0.05), cloud(target, 0.05), np.eye(4), 0.5)
     assert found is not None
     transform, info, fitness = found
     est = gtsam.Pose3(transform)
@@ -45,7 +45,7 @@ def test_flat_ground_informs_only_z_roll_pitch() -> None:
     """Point-to-plane information of a flat field: z, roll, pitch observed; x, y, yaw only the floor."""
     rng = np.random.default_rng(2)
     ground = np.column_stack([rng.uniform(-10, 10, 6000), rng.uniform(-10, 10, 6000), rng.normal(0, 0.003, 6000)])
-    found = register(ground + np.array([0.0, 0.0, 0.05]), ground, np.eye(4), 0.2, 0.5)
+    found = register(cloud(ground + np.array([0.0, 0.0, 0.05]), 0.2), cloud(ground, 0.2), np.eye(4), 0.5)
     assert found is not None
     transform, info, _ = found
     assert transform[2, 3] == pytest.approx(-0.05, abs=0.01)
@@ -59,7 +59,7 @@ def test_icp_refuses_unrelated_clouds() -> None:
     rng = np.random.default_rng(1)
     a = _scene(rng)
     b = a + np.array([50.0, 0.0, 0.0])
-    assert register(a, b, np.eye(4), 0.05, 0.3) is None
+    assert register(cloud(a, 0.05), cloud(b, 0.05), np.eye(4), 0.3) is None
 
 
 def test_voxel_map_thins_and_transforms() -> None:
