@@ -3,14 +3,15 @@
 Every ``lidar_every`` nodes the scan of node j is registered (point-to-plane ICP) against the
 submap of the ``lidar_accumulate`` previous scan nodes, put into the frame of the latest of
 them, node i, with the current (odometry/VO driven) estimates. Each scan is voxel-filtered and
-gets its normals once, when it arrives; the submap is the union of those clouds, moved. The initial guess is the
-estimated relative pose; the factor's information is that of the point-to-plane residuals of the
-final correspondences (``point_to_plane_information``) divided by the point noise variance and
-thinned to ``INFO_POINTS`` effective points (neighbouring LiDAR points are far from independent),
-plus a floor of 1 (sigma 1 m / 1 rad) that keeps directions the scene does not observe free.
-Like the VO failure detection, an alignment that moves the guess by more than ``lidar_gate_m`` /
-``lidar_gate_rad`` is refused (counted ``lidar_disagrees``): on a weakly structured field ICP
-slides into wrong minima along the unobserved directions.
+gets its normals once, when it arrives; the submap is the union of those clouds, moved. The
+initial guess is the estimated relative pose; the factor's information is that of the
+point-to-plane residuals of the final correspondences (``point_to_plane_information``) divided
+by the point noise variance and thinned to ``INFO_POINTS`` effective points (neighbouring
+LiDAR points are far from independent), plus a floor of 1 (sigma 1 m / 1 rad) that keeps
+directions the scene does not observe free. Like the VO failure detection, an alignment that
+moves the guess by more than ``lidar_gate_m`` / ``lidar_gate_rad`` is refused (counted
+``lidar_disagrees``): on a weakly structured field ICP slides into wrong minima along the
+unobserved directions.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ POINT_SIGMA_M = 0.05
 INFO_POINTS = 200
 MIN_FITNESS = 0.3
 INFO_FLOOR = 1.0   # information added to every direction (sigma 1 m / 1 rad)
+ICP_ITERATIONS = 10      # on a weakly structured field ICP slides instead of converging: cap it (~4 ms each)
+ICP_RELATIVE_STOP = 1e-4  # ... or stop once fitness and RMSE change less than this
 
 
 def cloud(points: np.ndarray, voxel: float) -> o3d.geometry.PointCloud:
@@ -50,7 +53,7 @@ def register(src: o3d.geometry.PointCloud, tgt: o3d.geometry.PointCloud, guess: 
         return None
     result = o3d.pipelines.registration.registration_icp(
         src, tgt, max_corr, guess, o3d.pipelines.registration.TransformationEstimationPointToPlane(),
-        o3d.pipelines.registration.ICPConvergenceCriteria(relative_fitness=1e-4, relative_rmse=1e-4, max_iteration=10))
+        o3d.pipelines.registration.ICPConvergenceCriteria(ICP_RELATIVE_STOP, ICP_RELATIVE_STOP, ICP_ITERATIONS))
     if result.fitness < MIN_FITNESS:
         return None
     pairs = np.asarray(result.correspondence_set)
