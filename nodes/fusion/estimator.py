@@ -329,10 +329,7 @@ class MultiCueEstimator:
             result = self._update(ready, graph, values, stamps, start)
             for _ in range(INIT_ITERATIONS):   # iSAM2 makes one Gauss-Newton step per update: converge first
                 self.smoother.update()
-            estimate = self.smoother.calculateEstimate()
-            self.poses[:len(ready)] = gtsam.utilities.extractPose3(estimate)
-            if self.dem_bias is not None:
-                self.dem_bias = float(estimate.atVector(DEM_BIAS)[0])
+            self.poses[:len(ready)] = self._estimate()
             return result
         start = time.process_time()
         prev = self.nodes[-1]
@@ -352,10 +349,7 @@ class MultiCueEstimator:
         self.nodes.extend(new)
         self.stamps.extend(n.t for n in new)
         self._fresh.extend(n.k for n in new)
-        estimate = self.smoother.calculateEstimate()
-        est = gtsam.utilities.extractPose3(estimate)
-        if self.dem_bias is not None:
-            self.dem_bias = float(estimate.atVector(DEM_BIAS)[0])
+        est = self._estimate()
         k_last = new[-1].k
         if len(self.poses) <= k_last:
             self.poses = np.vstack([self.poses, np.zeros((max(256, len(new)), 12))])
@@ -366,6 +360,13 @@ class MultiCueEstimator:
         if not np.all(np.isfinite(est)):
             raise FloatingPointError("the smoother estimate became non-finite")
         return [n.k for n in new]
+
+    def _estimate(self) -> np.ndarray:
+        """The window's poses (N, 12) from the smoother; refreshes the DEM offset estimate."""
+        estimate = self.smoother.calculateEstimate()
+        if self.dem_bias is not None:
+            self.dem_bias = float(estimate.atVector(DEM_BIAS)[0])
+        return gtsam.utilities.extractPose3(estimate)
 
     def pose(self, k: int) -> gtsam.Pose3:
         """Latest estimate of node ``k``."""
@@ -482,8 +483,8 @@ class MultiCueEstimator:
         factor on the new node) — but only when an RTK-grade fix anchored its altitude (GPS vertical
         sigma <= ``mrf_hold_sigma_m``). A neighbour whose altitude came from PPP and the DEM carries
         the errors of its time (GPS bias, DEM offset not yet known); holding it echoes them into
-        every later row (measured over 12 PPP datasets: mean sliding improvement 0.552 with the hold,
-        0.630 without; docs/localization.md).
+        every later row (measured over 12 PPP datasets: mean sliding improvement 0.560 with the hold,
+        0.668 without; docs/localization.md).
         """
         last = len(self.nodes)
         if last == 0:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import time
 from pathlib import Path
 from typing import Any
@@ -118,10 +119,10 @@ class CausalBatch:
     def _harvest(self, final: bool) -> None:
         poses, _, seconds = self.est.batch()
         self.seconds += seconds
-        left = self.est.stamps[-1] - self.est.p.window_s
-        for k, t in enumerate(self.est.stamps):
-            if k not in self.xyz and (final or t <= left):
-                self.xyz[k] = poses[k, 9:12].copy()
+        stamps = self.est.stamps   # increasing: the nodes out of the window are a prefix
+        out = len(stamps) if final else bisect.bisect_right(stamps, stamps[-1] - self.est.p.window_s)
+        for k in range(len(self.xyz), out):
+            self.xyz[k] = poses[k, 9:12].copy()
 
 
 def run_graph(records: list[tuple[str, Any]], params: FusionParams, mode: str) -> dict[str, Any]:

@@ -55,7 +55,7 @@ class FusionParams:
     gps_tau_vertical_factor: float = 1.0   # the vertical error's correlation time, times the horizontal one
     imu_sigma_rad: float = 0.01
     level_sigma_rad: float = 0.1         # roll/pitch prior of a ground robot when the IMU cue is off
-    dem_sigma_m: float = 3.0            # per node; the DEM error is correlated along the track (docs: PPP across seeds)
+    dem_sigma_m: float = 3.0            # per node: the DEM error is correlated along the track (docs)
     dem_bias_sigma_m: float = 0.5       # prior on the DEM's unknown vertical offset (a state); 0 = no offset state
     dem_bias_mean_m: float = 0.0        # its prior mean: 0, or the b an earlier RTK survey of the field found
     base_height_m: float = 0.0           # height of base_link above the terrain
