@@ -8,12 +8,18 @@ from torch.nn import functional as F
 
 
 def random_crop(image: np.ndarray, labels: np.ndarray, size: int, rng: np.random.Generator,
-                scale: tuple[float, float] = (0.8, 1.25)) -> tuple[np.ndarray, np.ndarray]:
-    """A ``size`` x ``size`` crop at a random zoom in ``scale`` (image bilinear, labels nearest)."""
+                scale: tuple[float, float] = (0.8, 1.25),
+                around: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A ``size`` x ``size`` crop at a random zoom in ``scale`` (image bilinear, labels nearest);
+    with ``around`` = (row, col) the crop window is a random one of those that contain that pixel."""
     zoom = float(rng.uniform(*scale))
     src = min(round(size / zoom), *image.shape[:2])
-    y = int(rng.integers(0, image.shape[0] - src + 1))
-    x = int(rng.integers(0, image.shape[1] - src + 1))
+    if around is None:
+        y = int(rng.integers(0, image.shape[0] - src + 1))
+        x = int(rng.integers(0, image.shape[1] - src + 1))
+    else:
+        y, x = (int(rng.integers(max(0, c - src + 1), min(c, n - src) + 1))
+                for c, n in zip(around, image.shape[:2], strict=True))
     img = torch.from_numpy(np.ascontiguousarray(image[y:y + src, x:x + src])).permute(2, 0, 1)[None].float()
     lab = torch.from_numpy(np.ascontiguousarray(labels[y:y + src, x:x + src]))[None, None].float()
     img = F.interpolate(img, size=(size, size), mode="bilinear", align_corners=False)[0]
@@ -39,8 +45,9 @@ def brightness(image: np.ndarray, rng: np.random.Generator, spread: float = 0.2,
 
 
 def augmented_crop(image: np.ndarray, labels: np.ndarray, size: int, rng: np.random.Generator,
-                   band_spread: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
-    """All augmentations in sequence: float32 HxWxC in [0, 255] and uint8 labels."""
-    img, lab = random_crop(image, labels, size, rng)
+                   band_spread: float = 0.05, around: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """All augmentations in sequence: float32 HxWxC in [0, 255] and uint8 labels (``around``: see
+    ``random_crop``)."""
+    img, lab = random_crop(image, labels, size, rng, around=around)
     img, lab = flip_rotate(img, lab, rng)
     return brightness(img, rng, band_spread=band_spread), lab

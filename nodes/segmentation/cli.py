@@ -51,6 +51,7 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=20, help="optimizer steps per epoch (default 20)")
     p.add_argument("--batch", type=int, default=8)
     p.add_argument("--width", type=int, default=16, help="pixel net: channels of the first level")
+    p.add_argument("--depth", type=int, default=3, help="pixel net: encoder levels below the first (default 3)")
     p.add_argument("--factor", type=int, default=8, help="pixel net: internal downscaling of the encoder-decoder")
     p.add_argument("--crop", type=int, default=384, help="training crop side at full resolution (pixel model)")
     p.add_argument("--seed", type=int, default=0)
@@ -71,10 +72,12 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
                         "and ship it instead of the last weights")
     p.add_argument("--class-power", type=float, default=0.25,
                    help="pixel net: loss class weights = class frequency ** -P (default 0.25; 0 = unweighted)")
+    p.add_argument("--focus", type=float, default=0.0,
+                   help="pixel net: share of training crops placed around a random crop pixel (default 0)")
     p.add_argument("--row-prior", action="store_true",
                    help="pixel net: re-weight crop vs weed by the distance to the fitted crop row at inference")
     p.add_argument("--init", type=Path,
-                   help="pixel net: fine-tune, starting from this pixel weights file (same width/factor)")
+                   help="pixel net: fine-tune, starting from this pixel weights file (same width/depth/factor)")
     p.add_argument("--mix", nargs="+", type=float, help="sampling weight of each --data folder (default: equal)")
     p.add_argument("--limit", nargs="+", type=int,
                    help="use at most N images of each --data folder (chosen with --seed; 0 = all)")
@@ -111,11 +114,12 @@ def run_train(args: argparse.Namespace) -> int:
         print(f"{root}: {len(ids)} {fmt} images", file=sys.stderr)
     kind = "blob" if args.model == "blob" else "pixel"
     cfg = TrainConfig(kind=kind, layout=args.layout, epochs=args.epochs, steps=args.steps, batch=args.batch,
-                      crop=args.crop, width=args.width, factor=args.factor, seed=args.seed,
+                      crop=args.crop, width=args.width, depth=args.depth, factor=args.factor, seed=args.seed,
                       band_jitter=args.band_jitter, threads=args.threads, loss=args.loss, vote=args.vote,
                       ignore_ndvi=args.ignore_ndvi, row_prior=args.row_prior,
                       fit_crop_bias=args.fit_crop_bias, fit_weed_bias=args.fit_weed_bias, ema=args.ema,
-                      class_power=args.class_power, init=None if args.init is None else str(args.init))
+                      class_power=args.class_power, focus=args.focus,
+                      init=None if args.init is None else str(args.init))
     checkpoint = args.out.with_suffix(".ckpt")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     bar = progress(range(cfg.epochs), total=cfg.epochs, desc=f"train {args.model}")

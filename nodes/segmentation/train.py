@@ -43,6 +43,7 @@ class TrainConfig:
     lr: float = 3e-3
     seed: int = 0
     width: int = 16
+    depth: int = 3               # pixel net: encoder levels below the first
     factor: int = 8
     threads: int = 1
     band_jitter: float = 0.05    # per-band gain augmentation (larger for synthetic-to-real)
@@ -53,6 +54,7 @@ class TrainConfig:
     fit_weed_bias: bool = False  # pixel net: fit the weed-logit decision bias too (jointly with the crop one)
     ema: float | None = None     # pixel net: evaluate an exponential moving average of the weights (decay)
     class_power: float = 0.25    # loss class weights = class frequency ** -class_power
+    focus: float = 0.0           # pixel net: share of training crops drawn around a random crop-class pixel
     row_prior: bool = False      # pixel net: crop-row prior at inference, band fitted on the training labels
     init: str | None = None      # pixel net: start from the weights of this pixel model (fine-tuning)
 
@@ -66,16 +68,20 @@ class TrainConfig:
             raise ValueError(f"ema decay must be in (0, 1), got {self.ema}")
         if not 0.0 <= self.class_power <= 1.0:
             raise ValueError(f"class_power must be in [0, 1], got {self.class_power}")
-        for name in ("epochs", "steps", "batch", "crop", "width", "factor", "threads"):
+        if not 0.0 <= self.focus <= 1.0:
+            raise ValueError(f"focus must be in [0, 1], got {self.focus}")
+        for name in ("epochs", "steps", "batch", "crop", "width", "depth", "factor", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
 
 class CropSampler:
-    """Random augmented crops from several sample sets drawn with probabilities ``mix``."""
+    """Random augmented crops from several sample sets drawn with probabilities ``mix``; a share
+    ``focus`` of them is placed around a random pixel of class ``focus_class`` (crop by default:
+    the rare class) of images that have one, the rest anywhere."""
 
     def __init__(self, sources: list[list[Sample]], mix: list[float], rng: np.random.Generator,
-                 band_jitter: float = 0.05) -> None:
+                 band_jitter: float = 0.05, focus: float = 0.0, focus_class: int = 1) -> None:
         if len(sources) != len(mix) or not sources:
             raise ValueError(f"{len(sources)} sources but {len(mix)} mix weights")
         if any(not s for s in sources):
@@ -84,15 +90,19 @@ class CropSampler:
         if np.any(weights < 0) or weights.sum() <= 0:
             raise ValueError(f"mix weights must be >= 0 with a positive sum, got {mix}")
         self.sources, self.p, self.rng = sources, weights / weights.sum(), rng
-        self.band_jitter = band_jitter
+        self.band_jitter, self.focus = band_jitter, focus
+        self.targets = [[np.flatnonzero(s.labels == focus_class) if focus else None for s in src] for src in sources]
 
     def batch(self, n: int, size: int) -> tuple[torch.Tensor, torch.Tensor]:
         """N x C x size x size images in [0, 1] and N x size x size int64 labels."""
         imgs, labs = [], []
         for _ in range(n):
-            source = self.sources[self.rng.choice(len(self.sources), p=self.p)]
-            sample = source[self.rng.integers(len(source))]
-            img, lab = augmented_crop(sample.image, sample.labels, size, self.rng, self.band_jitter)
+            i = self.rng.choice(len(self.sources), p=self.p)
+            j = self.rng.integers(len(self.sources[i]))
+            sample, around = self.sources[i][j], None
+            if self.focus and self.rng.random() < self.focus and self.targets[i][j].size:
+                around = np.unravel_index(self.rng.choice(self.targets[i][j]), sample.labels.shape)
+            img, lab = augmented_crop(sample.image, sample.labels, size, self.rng, self.band_jitter, around)
             imgs.append(img)
             labs.append(lab)
         x = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).float().div_(255.0)
@@ -178,7 +188,7 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     """Train a ``PixelNet`` on random crops; returns the segmenter (eval mode)."""
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
-    net = PixelNet(len(check_layout(cfg.layout)), width=cfg.width, factor=cfg.factor)
+    net = PixelNet(len(check_layout(cfg.layout)), width=cfg.width, depth=cfg.depth, factor=cfg.factor)
     if cfg.init is not None:
         net.load_state_dict(initial_state(cfg.init, net.config()))
     net.train()
@@ -186,7 +196,8 @@ def train_pixel(sources: list[list[Sample]], mix: list[float], cfg: TrainConfig,
     weight = class_weights(sources, power=cfg.class_power)
     fit_on = sources if cfg.ignore_ndvi is None else [ignore_unlabelled_vegetation(src, cfg.ignore_ndvi)
                                                      for src in sources]
-    sampler = CropSampler([downscale(src, s) for src in fit_on], mix, np.random.default_rng(cfg.seed), cfg.band_jitter)
+    sampler = CropSampler([downscale(src, s) for src in fit_on], mix, np.random.default_rng(cfg.seed),
+                          cfg.band_jitter, cfg.focus)
     size = cfg.crop // net.multiple * net.multiple // s
 
     def loss_fn() -> torch.Tensor:

@@ -85,3 +85,22 @@ def test_unlabelled_vegetation_is_ignored_in_training():
     out = ignore_unlabelled_vegetation([Sample("x", image, labels, "rnir")], 0.3)[0]
     assert out.labels.tolist() == [[0, IGNORE, 0], [0, 0, 2]]
     assert labels[0, 1] == 0                                 # the input is not modified
+
+
+def test_focused_crops_contain_a_crop_pixel():
+    from nodes.segmentation.augment import random_crop
+    from nodes.segmentation.datasets import Sample
+
+    labels = np.zeros((60, 80), np.uint8)
+    labels[2:5, 75:78] = 1                                   # one 3x3 crop plant, near a corner
+    image = np.zeros((60, 80, 2), np.uint8)
+    rng = np.random.default_rng(0)
+    for _ in range(50):                                      # the window always contains the pixel
+        _, lab = random_crop(image, labels, 16, rng, scale=(1.0, 1.0), around=(3, 77))
+        assert lab.sum() >= 1
+    focused = CropSampler([[Sample("a", image, labels, "rnir")]], [1.0], np.random.default_rng(0), focus=1.0)
+    plain = CropSampler([[Sample("a", image, labels, "rnir")]], [1.0], np.random.default_rng(0))
+    hits = [sum(int((s.batch(1, 16)[1] == 1).any()) for _ in range(100)) for s in (focused, plain)]
+    assert hits[0] >= 90 and hits[1] <= 15, hits   # a zoomed-out crop may resample the edge pixel away
+    soil_only = [Sample("b", image, np.zeros_like(labels), "rnir")]   # no crop pixel: a crop anywhere
+    assert CropSampler([soil_only], [1.0], np.random.default_rng(0), focus=1.0).batch(2, 16)[0].shape == (2, 2, 16, 16)

@@ -16,6 +16,14 @@ def test_output_shape_any_size(channels):
         assert net(torch.rand(2, channels, 97, 131)).shape == (2, 3, 49, 66)
 
 
+@pytest.mark.parametrize("depth, factor", [(2, 8), (4, 4), (4, 8)])
+def test_depth_and_factor_keep_the_output_shape(depth, factor):
+    net = PixelNet(2, width=4, depth=depth, factor=factor).eval()
+    assert net.multiple == factor * 2**depth and len(net.down) == depth + 1
+    with torch.no_grad():
+        assert net(torch.rand(1, 2, 97, 131)).shape == (1, 3, 49, 66)
+
+
 def test_wrong_channel_count_raises():
     with pytest.raises(ValueError, match="expects N x 2"):
         PixelNet(2, width=4)(torch.rand(1, 3, 64, 64))

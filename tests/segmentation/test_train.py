@@ -57,7 +57,8 @@ def test_class_weights_power():
 
 @pytest.mark.parametrize("kwargs, match", [({"ema": 1.0}, "ema"), ({"ema": 0.0}, "ema"),
                                            ({"ema": -0.5}, "ema"), ({"class_power": -0.1}, "class_power"),
-                                           ({"class_power": 2.0}, "class_power")])
+                                           ({"class_power": 2.0}, "class_power"), ({"focus": 1.5}, "focus"),
+                                           ({"depth": 0}, "depth")])
 def test_config_refuses_bad_options(kwargs, match):
     with pytest.raises(ValueError, match=match):
         TrainConfig(**kwargs)
