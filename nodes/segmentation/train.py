@@ -18,6 +18,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from nodes.segmentation import CROP
 from nodes.segmentation.augment import augmented_crop
 from nodes.segmentation.calibrate import BIAS_GRID, WEED_GRID, fit_bias
 from nodes.segmentation.channels import check_layout
@@ -77,11 +78,11 @@ class TrainConfig:
 
 class CropSampler:
     """Random augmented crops from several sample sets drawn with probabilities ``mix``; a share
-    ``focus`` of them is placed around a random pixel of class ``focus_class`` (crop by default:
-    the rare class) of images that have one, the rest anywhere."""
+    ``focus`` of them is placed around a random crop pixel (the rare class) of images that have
+    one, the rest anywhere."""
 
     def __init__(self, sources: list[list[Sample]], mix: list[float], rng: np.random.Generator,
-                 band_jitter: float = 0.05, focus: float = 0.0, focus_class: int = 1) -> None:
+                 band_jitter: float = 0.05, focus: float = 0.0) -> None:
         if len(sources) != len(mix) or not sources:
             raise ValueError(f"{len(sources)} sources but {len(mix)} mix weights")
         if any(not s for s in sources):
@@ -91,7 +92,7 @@ class CropSampler:
             raise ValueError(f"mix weights must be >= 0 with a positive sum, got {mix}")
         self.sources, self.p, self.rng = sources, weights / weights.sum(), rng
         self.band_jitter, self.focus = band_jitter, focus
-        self.targets = [[np.flatnonzero(s.labels == focus_class) if focus else None for s in src] for src in sources]
+        self.crop_pixels = [[np.flatnonzero(s.labels == CROP) for s in src] for src in sources] if focus else None
 
     def batch(self, n: int, size: int) -> tuple[torch.Tensor, torch.Tensor]:
         """N x C x size x size images in [0, 1] and N x size x size int64 labels."""
@@ -100,8 +101,8 @@ class CropSampler:
             i = self.rng.choice(len(self.sources), p=self.p)
             j = self.rng.integers(len(self.sources[i]))
             sample, around = self.sources[i][j], None
-            if self.focus and self.rng.random() < self.focus and self.targets[i][j].size:
-                around = np.unravel_index(self.rng.choice(self.targets[i][j]), sample.labels.shape)
+            if self.crop_pixels and self.rng.random() < self.focus and self.crop_pixels[i][j].size:
+                around = np.unravel_index(self.rng.choice(self.crop_pixels[i][j]), sample.labels.shape)
             img, lab = augmented_crop(sample.image, sample.labels, size, self.rng, self.band_jitter, around)
             imgs.append(img)
             labs.append(lab)
